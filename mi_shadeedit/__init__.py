@@ -1,0 +1,53 @@
+"""mi_shadeedit: interactive shading editing (Iwasaki, Dobashi, Yamamoto) as a Mitsuba 3 plugin.
+
+Importing the package first points Dr.Jit at a working libLLVM (see ``_llvm``), then loads
+Dr.Jit and Mitsuba. Usage::
+
+    import mi_shadeedit as se
+    s = se.Session("scenes/sphere.xml")
+    s.drag(source=(0.3, -0.8, 0.5), target=(0.5, -0.7, 0.5), radius=0.6)
+    image = s.render(spp=16)
+"""
+
+from . import _llvm
+from .errors import ShadeEditError
+
+_llvm.configure()
+
+from .edits import Drag, Edits, load_edits  # noqa: E402
+from .geometry import Sphere, Surface, VertexMap  # noqa: E402
+from .variant import set_variant  # noqa: E402
+
+
+def register(variant: str | None = None) -> str:
+    """Activate a variant (default ``llvm_ad_rgb``) and register the ``shadeedit`` BSDF in it."""
+    name = set_variant(variant)
+    from .bsdf import register as _register  # the plugin class needs an active variant
+
+    _register()
+    return name
+
+__version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # Session pulls in the plugin and the scene machinery: load it on first use.
+    if name == "Session":
+        from .session import Session
+
+        return Session
+    raise AttributeError(name)
+
+
+__all__ = [
+    "Drag",
+    "Edits",
+    "Session",
+    "ShadeEditError",
+    "Sphere",
+    "Surface",
+    "VertexMap",
+    "load_edits",
+    "register",
+    "set_variant",
+]

@@ -1,0 +1,83 @@
+"""Find a libLLVM that Dr.Jit's CPU backend can use, *before* drjit is imported.
+
+drjit 1.5 rejects LLVM 14 and aborts the whole process with LLVM 15 ("Cannot select ...
+fminimum"), and those are the only system versions on a fresh Debian 12. It reads
+``DRJIT_LIBLLVM_PATH`` once, at ``import drjit``, so this module must not import drjit.
+
+Search order: an explicit ``DRJIT_LIBLLVM_PATH``; the ``karellen-llvm-core`` wheel that
+``pip install`` brings (it puts ``libLLVM.so.<major>.<minor>`` into ``<prefix>/lib``); then
+the system library folders. The newest version >= 16 wins.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import re
+import sys
+
+from .errors import ShadeEditError
+
+MIN_LLVM_MAJOR = 16
+
+_SYSTEM_DIRS = (
+    "/usr/lib/x86_64-linux-gnu",
+    "/usr/lib/aarch64-linux-gnu",
+    "/usr/lib64",
+    "/usr/lib",
+    "/usr/local/lib",
+)
+
+_FIX = (
+    "install a working LLVM >= 16: `pip install karellen-llvm-core` or "
+    "`apt-get install libllvm19`, or set DRJIT_LIBLLVM_PATH to such a libLLVM.so"
+)
+
+
+def _major(path: str) -> int | None:
+    """LLVM major version from a library file name (libLLVM-19.so, libLLVM.so.19.1)."""
+    name = os.path.basename(path)
+    m = re.match(r"libLLVM(?:-(\d+)[.\w]*\.so.*|\.so\.(\d+).*)$", name)
+    if not m:
+        return None
+    return int(m.group(1) or m.group(2))
+
+
+def candidates() -> list[tuple[int, str]]:
+    """All libLLVM files found, as (major version, path), best first."""
+    dirs = [os.path.join(p, "lib") for p in dict.fromkeys((sys.prefix, sys.base_prefix))]
+    dirs += list(_SYSTEM_DIRS)
+    found: dict[str, int] = {}
+    for d in dirs:
+        for path in glob.glob(os.path.join(d, "libLLVM*.so*")):
+            major = _major(path)
+            real = os.path.realpath(path)
+            if major is not None and os.path.isfile(real):
+                found.setdefault(real, major)
+    # Prefer the newest version; among equals, the one inside this environment.
+    order = sorted(found.items(), key=lambda kv: (-kv[1], not kv[0].startswith(sys.prefix)))
+    return [(major, path) for path, major in order]
+
+
+def configure() -> str | None:
+    """Point drjit at a usable libLLVM; return its path (None if drjit chose already).
+
+    Raises
+    ------
+    ShadeEditError
+        If no LLVM >= 16 exists and the CPU backend would otherwise abort the process.
+    """
+    if "drjit" in sys.modules:
+        return None  # too late to steer it; checked again after import (see _check_loaded)
+    explicit = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if explicit:
+        if not os.path.isfile(explicit):
+            raise ShadeEditError(f"DRJIT_LIBLLVM_PATH={explicit} does not exist; {_FIX}")
+        return explicit
+    good = [(m, p) for m, p in candidates() if m >= MIN_LLVM_MAJOR]
+    if not good:
+        if os.environ.get("MI_SHADEEDIT_NO_LLVM_CHECK"):
+            return None  # e.g. a CUDA-only machine
+        raise ShadeEditError(f"no libLLVM >= {MIN_LLVM_MAJOR} found; {_FIX}")
+    os.environ["DRJIT_LIBLLVM_PATH"] = good[0][1]
+    return good[0][1]

@@ -1,0 +1,250 @@
+r"""The ``shadeedit`` BSDF: Phong + Lambert shading with the normal read from the vertex map.
+
+This is the plugin layer; it depends on geometry only. Edits reach it as data: a 3-channel
+vertex attribute ``vertex_lookup`` on the mesh holds each vertex's lookup point L(X).
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from .errors import ShadeEditError
+from .geometry import Sphere, VertexMap
+
+#: Name of the mesh attribute holding the edited lookup point per vertex (object space).
+LOOKUP_ATTRIBUTE = "vertex_lookup"
+NORMALIZATIONS = ("paper", "energy")
+
+
+def _define_class():
+    """Define the plugin class for the active variant (``mi.BSDF`` differs per variant)."""
+
+    class ShadeEditBSDF(mi.BSDF):
+        r"""
+        .. _bsdf-shadeedit:
+
+        Shading-edit Phong + Lambert (:monosp:`shadeedit`)
+        ---------------------------------------------------
+
+        .. pluginparameters::
+
+         * - kd
+           - |spectrum| or |float|
+           - Diffuse coefficient :math:`k_d`. (Default: 0.6)
+
+         * - ks
+           - |spectrum| or |float|
+           - Specular coefficient :math:`k_s`. (Default: 0.4)
+
+         * - exponent
+           - |float|
+           - Phong exponent :math:`n`. (Default: 30)
+
+         * - normalization
+           - |string|
+           - ``paper``: the value is equation (3) exactly,
+             :math:`k_d \cos\alpha + k_s \cos^n\gamma`, so a pixel is irradiance times that.
+             ``energy``: :math:`(k_d/\pi + k_s (n+2)/(2\pi) \cos^n\gamma) \cos\alpha`, a physical
+             material for any light and global illumination. (Default: ``paper``)
+
+         * - surface
+           - |string|
+           - The parameterised surface the vertex map samples: ``sphere``. (Default: ``sphere``)
+
+         * - center, radius
+           - |point|, |float|
+           - The sphere in object space. (Default: origin, 1)
+
+         * - resolution
+           - |int|
+           - Vertex-map cells along u (v gets half). (Default: 512)
+
+         * - to_world
+           - |transform|
+           - Object-to-world transform of the shape (for its normals). The ``Session`` sets it
+             from the mesh itself. (Default: identity)
+
+        On a mesh carrying the ``vertex_lookup`` attribute (3 channels: the object-space lookup
+        point L(X) per vertex, seam-safe because it is a point, not a (u, v) pair), the shading
+        normal is the vertex-map normal at :math:`(u, v)(L(X))`; :math:`\alpha` is the angle
+        between it and the light, :math:`\gamma` the angle between the view direction and the
+        light mirrored about it. Any other shape is shaded with its own normal. The light
+        geometry (directions, visibility, the hemisphere test) stays that of the true surface.
+        Sampling is cosine-weighted on the true hemisphere, so ``direct`` and ``path`` work with
+        every emitter.
+
+        .. tabs::
+
+            .. code-tab:: python
+
+                import mi_shadeedit
+                mi_shadeedit.register()
+                'type': 'shadeedit',
+                'kd': 0.6, 'ks': 0.4, 'exponent': 30, 'normalization': 'paper'
+        """
+
+        def __init__(self, props: mi.Properties):
+            mi.BSDF.__init__(self, props)
+            self.kd = mi.Color3f(_spectrum(props, "kd", 0.6))
+            self.ks = mi.Color3f(_spectrum(props, "ks", 0.4))
+            self.exponent = mi.Float(props.get("exponent", 30.0))
+            self.normalization = props.get("normalization", "paper")
+            if self.normalization not in NORMALIZATIONS:
+                raise ShadeEditError(
+                    f"shadeedit: unknown normalization {self.normalization!r};"
+                    f" use one of {', '.join(NORMALIZATIONS)}"
+                )
+            kind = props.get("surface", "sphere")
+            if kind != "sphere":
+                raise ShadeEditError(f"shadeedit: unknown surface {kind!r}; use 'sphere'")
+            center = props.get("center", mi.ScalarPoint3f(0, 0, 0))
+            self.surface = Sphere(tuple(center), props.get("radius", 1.0))
+            res = int(props.get("resolution", 512))
+            self.vertexmap = VertexMap(self.surface, (res, max(res // 2, 2)))
+            to_world = props.get("to_world", mi.ScalarTransform4f())
+            self.normal_to_world = mi.Matrix3f(_normal_matrix(to_world))
+            for name in ("kd", "ks", "exponent", "normal_to_world"):
+                dr.make_opaque(getattr(self, name))
+
+            self.m_components = [
+                mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide,
+            ]
+            self.m_flags = self.m_components[0]
+
+        # ------------------------------------------------------------ shading
+        def shading_normal(self, si: mi.SurfaceInteraction3f, active: mi.Bool) -> mi.Vector3f:
+            """The looked-up normal in the local shading frame (own normal without an edit)."""
+            has_lookup = si.shape.has_attribute(LOOKUP_ATTRIBUTE, active)
+            lookup = mi.Point3f(si.shape.eval_attribute_3(LOOKUP_ATTRIBUTE, si, active & has_lookup))
+            n_obj = self.vertexmap.normal(self.surface.to_uv(lookup))
+            n_world = dr.normalize(self.normal_to_world @ n_obj)
+            n_local = si.to_local(n_world)
+            return dr.select(has_lookup, n_local, mi.Vector3f(0, 0, 1))
+
+        def _value(self, si, wo, active):
+            """BSDF x cosine, and the activity mask (both directions above the true surface)."""
+            active &= (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
+            n = self.shading_normal(si, active)
+            cos_alpha = dr.dot(n, wo)
+            # gamma: angle between the view direction and the light mirrored about n.
+            r = 2 * cos_alpha * n - wo
+            cos_gamma = dr.maximum(dr.dot(r, si.wi), 0)
+            lit = cos_alpha > 0
+            cos_alpha = dr.maximum(cos_alpha, 0)
+            spec = dr.select(lit & (cos_gamma > 0), dr.power(cos_gamma, self.exponent), 0)
+            if self.normalization == "paper":
+                value = self.kd * cos_alpha + self.ks * spec  # equation (3)
+            else:
+                value = (self.kd * dr.inv_pi + self.ks * ((self.exponent + 2) * dr.inv_two_pi) * spec) * cos_alpha
+            return dr.select(active, value, 0), active
+
+        def eval(self, ctx, si, wo, active=True):
+            if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection):
+                return mi.Color3f(0)
+            value, _ = self._value(si, wo, active)
+            return value
+
+        def pdf(self, ctx, si, wo, active=True):
+            if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection):
+                return mi.Float(0)
+            ok = (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
+            return dr.select(ok & active, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0)
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+
+        def sample(self, ctx, si, sample1, sample2, active=True):
+            bs = dr.zeros(mi.BSDFSample3f)
+            if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection):
+                return bs, mi.Color3f(0)
+            wo = mi.warp.square_to_cosine_hemisphere(sample2)
+            bs.wo = wo
+            bs.pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
+            bs.eta = 1.0
+            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+            bs.sampled_component = 0
+            value, ok = self._value(si, wo, active)
+            ok &= bs.pdf > 0
+            bs.pdf = dr.select(ok, bs.pdf, 0)
+            return bs, dr.select(ok, value / bs.pdf, 0)
+
+        def eval_diffuse_reflectance(self, si, active=True):
+            return self.kd
+
+        # ---------------------------------------------------------- parameters
+        def traverse(self, callback):
+            callback.put("kd", self.kd, mi.ParamFlags.Differentiable)
+            callback.put("ks", self.ks, mi.ParamFlags.Differentiable)
+            callback.put("exponent", self.exponent, mi.ParamFlags.Differentiable)
+            callback.put("normal_to_world", self.normal_to_world, mi.ParamFlags.NonDifferentiable)
+
+        def parameters_changed(self, keys):
+            for name in ("kd", "ks", "exponent", "normal_to_world"):
+                dr.make_opaque(getattr(self, name))
+
+        def to_string(self):
+            return (
+                f"ShadeEditBSDF[kd={self.kd}, ks={self.ks}, exponent={self.exponent},"
+                f" normalization={self.normalization}, surface={self.surface}]"
+            )
+
+    return ShadeEditBSDF
+
+
+_classes: dict[str, type] = {}
+
+
+def bsdf_class() -> type:
+    """The ``shadeedit`` plugin class of the active variant."""
+    variant = mi.variant()
+    if variant is None:
+        raise ShadeEditError("no Mitsuba variant is active; call mi_shadeedit.register() first")
+    if variant not in _classes:
+        _classes[variant] = _define_class()
+    return _classes[variant]
+
+
+def __getattr__(name):
+    if name == "ShadeEditBSDF":
+        return bsdf_class()
+    raise AttributeError(name)
+
+
+def _spectrum(props: mi.Properties, name: str, default: float):
+    value = props.get(name, default)
+    if isinstance(value, (int, float)):
+        return mi.ScalarColor3f(value)
+    try:
+        return mi.ScalarColor3f(value)
+    except TypeError:
+        raise ShadeEditError(f"shadeedit: {name} must be a float or an rgb value") from None
+
+
+def _normal_matrix(to_world) -> mi.ScalarMatrix3f:
+    """Inverse transpose of the linear part: it carries object normals to world normals."""
+    m = np.array(to_world.matrix if hasattr(to_world, "matrix") else to_world, dtype=np.float64)
+    m = m.reshape(4, 4)[:3, :3]
+    if not np.isfinite(m).all() or abs(np.linalg.det(m)) < 1e-12:
+        raise ShadeEditError("shadeedit: to_world must be an invertible, finite transform")
+    return mi.ScalarMatrix3f(np.linalg.inv(m).T.astype(np.float32))
+
+
+def set_to_world(bsdf, to_world) -> None:
+    """Make ``bsdf`` carry object normals to world normals with ``to_world`` (a 4x4 matrix)."""
+    bsdf.normal_to_world = mi.Matrix3f(_normal_matrix(to_world))
+    dr.make_opaque(bsdf.normal_to_world)
+
+
+_registered: set[str] = set()
+
+
+def register() -> None:
+    """Register ``shadeedit`` in the active variant (idempotent)."""
+    variant = mi.variant()
+    if variant in _registered:
+        return
+    cls = bsdf_class()
+    mi.register_bsdf("shadeedit", lambda props: cls(props))
+    _registered.add(variant)
