@@ -12,7 +12,7 @@ Dr.Jit and Mitsuba. Usage::
 from . import _llvm
 from .errors import ShadeEditError
 
-_llvm.configure()
+_llvm.configure_or_defer()
 
 from .edits import Drag, Edits, load_edits  # noqa: E402
 from .geometry import Sphere, Surface, VertexMap  # noqa: E402

@@ -43,10 +43,15 @@ def _major(path: str) -> int | None:
     return int(m.group(1) or m.group(2))
 
 
-def candidates() -> list[tuple[int, str]]:
-    """All libLLVM files found, as (major version, path), best first."""
+def search_dirs() -> list[str]:
+    """Folders searched for libLLVM: this environment's lib/ first, then the system's."""
     dirs = [os.path.join(p, "lib") for p in dict.fromkeys((sys.prefix, sys.base_prefix))]
-    dirs += list(_SYSTEM_DIRS)
+    return dirs + list(_SYSTEM_DIRS)
+
+
+def candidates(dirs: list[str] | None = None) -> list[tuple[int, str]]:
+    """All libLLVM files found in ``dirs``, as (major version, path), best first."""
+    dirs = search_dirs() if dirs is None else dirs
     found: dict[str, int] = {}
     for d in dirs:
         for path in glob.glob(os.path.join(d, "libLLVM*.so*")):
@@ -57,6 +62,12 @@ def candidates() -> list[tuple[int, str]]:
     # Prefer the newest version; among equals, the one inside this environment.
     order = sorted(found.items(), key=lambda kv: (-kv[1], not kv[0].startswith(sys.prefix)))
     return [(major, path) for path, major in order]
+
+
+def find(dirs: list[str] | None = None) -> str | None:
+    """Path of the newest libLLVM >= 16 in ``dirs`` (default :func:`search_dirs`), or None."""
+    good = [p for m, p in candidates(dirs) if m >= MIN_LLVM_MAJOR]
+    return good[0] if good else None
 
 
 def configure() -> str | None:
@@ -74,10 +85,21 @@ def configure() -> str | None:
         if not os.path.isfile(explicit):
             raise ShadeEditError(f"DRJIT_LIBLLVM_PATH={explicit} does not exist; {_FIX}")
         return explicit
-    good = [(m, p) for m, p in candidates() if m >= MIN_LLVM_MAJOR]
-    if not good:
-        if os.environ.get("MI_SHADEEDIT_NO_LLVM_CHECK"):
-            return None  # e.g. a CUDA-only machine
+    path = find()
+    if path is None:
         raise ShadeEditError(f"no libLLVM >= {MIN_LLVM_MAJOR} found; {_FIX}")
-    os.environ["DRJIT_LIBLLVM_PATH"] = good[0][1]
-    return good[0][1]
+    os.environ["DRJIT_LIBLLVM_PATH"] = path
+    return path
+
+
+#: Why :func:`configure` failed at import (raised again when a CPU variant is requested).
+error: ShadeEditError | None = None
+
+
+def configure_or_defer() -> None:
+    """:func:`configure`, keeping a failure for later so CUDA-only use still works."""
+    global error
+    try:
+        configure()
+    except ShadeEditError as e:
+        error = e  # drjit may now load the system's LLVM 15: no CPU kernel may run

@@ -215,7 +215,7 @@ def lookup_paper(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: Surfac
     def body(k, s, any_w):
         a, b, r, kid = _gather_drag(buf, k)
         w = _kernel(kid, dr.norm(x - b), r)
-        return k + 1, s + w * (a - b), any_w | (w > 0)
+        return k + 1, mi.Vector3f(s + w * (a - b)), any_w | (w > 0)
 
     _, s, any_w = dr.while_loop(
         state=(mi.UInt32(0), mi.Vector3f(0), mi.Bool(False)),

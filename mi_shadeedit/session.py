@@ -220,6 +220,10 @@ class Session:
 
         With ``nearest``, a miss gives the object point nearest the ray instead.
         """
+        try:
+            x, y = float(x), float(y)
+        except (TypeError, ValueError):
+            raise ShadeEditError(f"pixel coordinates must be numbers, got ({x!r}, {y!r})") from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ShadeEditError(f"pixel coordinates must be finite, got ({x}, {y})")
         sensor = self.camera(resolution)
@@ -238,7 +242,7 @@ class Session:
         else:
             return None
         p_obj = (self._to_object @ np.append(p_world, 1.0))[:3]
-        return tuple(self.surface.project_np(p_obj[None])[0])
+        return tuple(float(v) for v in self.surface.project_np(p_obj[None])[0])
 
     # --------------------------------------------------------- rendering
     def render(

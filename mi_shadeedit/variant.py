@@ -42,6 +42,8 @@ def ensure_variant() -> str:
 
 def check_llvm() -> tuple[int, int, int]:
     """The LLVM version Dr.Jit uses; raises if it is missing or one that aborts the process."""
+    if _llvm.error is not None:
+        raise _llvm.error
     if not dr.has_backend(dr.JitBackend.LLVM):
         raise ShadeEditError(
             "Dr.Jit's CPU backend found no usable libLLVM; " + _llvm._FIX  # noqa: SLF001
