@@ -44,7 +44,13 @@ def _major(path: str) -> int | None:
 
 
 def search_dirs() -> list[str]:
-    """Folders searched for libLLVM: this environment's lib/ first, then the system's."""
+    """Folders searched for libLLVM: this environment's lib/ first, then the system's.
+
+    ``MI_SHADEEDIT_LLVM_DIRS`` (a ``:``-separated list) replaces them.
+    """
+    override = os.environ.get("MI_SHADEEDIT_LLVM_DIRS")
+    if override is not None:
+        return [d for d in override.split(":") if d]
     dirs = [os.path.join(p, "lib") for p in dict.fromkeys((sys.prefix, sys.base_prefix))]
     return dirs + list(_SYSTEM_DIRS)
 

@@ -133,8 +133,10 @@ class Drag:
                     f"drag {name} {p.round(4).tolist()} is {d:.3g} off the surface {surface!r}"
                     " (edit points are object-space points on the surface)"
                 )
-        a, b = surface.project_np(pts)
-        return Drag(tuple(a), tuple(b), self.kernel, self.radius)
+        # Points already on the surface stay as given, so that save -> load is exact.
+        snapped = np.where((dist > 1e-6 * surface.size)[:, None], surface.project_np(pts), pts)
+        a, b = (tuple(float(v) for v in p) for p in snapped)
+        return Drag(a, b, self.kernel, self.radius)
 
     def to_dict(self) -> dict:
         return {
@@ -181,14 +183,14 @@ def _gather_drag(buf: mi.Float, k: mi.UInt32):
 
 
 def warp(x: mi.Point3f, a, b, radius, kernel_id, surface: Surface) -> mi.Point3f:
-    r"""One drag, :math:`W(X) = \mathrm{proj}(X + w(|X - B|)(A - B))`; X itself where w = 0.
+    r""":math:`W(X) = \mathrm{proj}(X + w(|X - B|)(A - B))`; X itself where it does not move.
 
-    Returning X exactly (not proj(X)) where the kernel vanishes keeps the rest of the object
-    bit for bit unchanged.
+    Returning X exactly (not proj(X)) where the move vanishes (w = 0 or A = B) keeps the rest
+    of the object bit for bit unchanged.
     """
     w = _kernel(kernel_id, dr.norm(x - b), radius)
-    y = x + w * (a - b)
-    return dr.select(w > 0, surface.project(y, x), x)
+    step = mi.Vector3f(w * (a - b))
+    return dr.select(dr.any(step != 0), surface.project(x + step, x), x)
 
 
 def lookup_sequential(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: Surface):
@@ -212,19 +214,19 @@ def lookup_sequential(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: S
 def lookup_paper(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: Surface):
     r"""Equation (1) literally: :math:`L(X) = \mathrm{proj}(X + \sum_k w_k(X) D_k)`."""
 
-    def body(k, s, any_w):
+    def body(k, s):
         a, b, r, kid = _gather_drag(buf, k)
         w = _kernel(kid, dr.norm(x - b), r)
-        return k + 1, mi.Vector3f(s + w * (a - b)), any_w | (w > 0)
+        return k + 1, mi.Vector3f(s + w * (a - b))
 
-    _, s, any_w = dr.while_loop(
-        state=(mi.UInt32(0), mi.Vector3f(0), mi.Bool(False)),
-        cond=lambda k, s, any_w: k < count,
+    _, s = dr.while_loop(
+        state=(mi.UInt32(0), mi.Vector3f(0)),
+        cond=lambda k, s: k < count,
         body=body,
-        labels=("k", "s", "any_w"),
+        labels=("k", "s"),
         label="shadeedit_paper",
     )
-    return dr.select(any_w, surface.project(x + s, x), x)
+    return dr.select(dr.any(s != 0), surface.project(x + s, x), x)
 
 
 @dataclass

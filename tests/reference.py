@@ -31,8 +31,9 @@ def project_sphere(y, x, c=(0, 0, 0), r=1.0):
 def warp(x, drag, c=(0, 0, 0), r=1.0):
     a, b = np.asarray(drag["source"], float), np.asarray(drag["target"], float)
     w = KERNELS[drag.get("kernel", "wendland")](np.linalg.norm(x - b, axis=-1), drag["radius"])
-    y = x + w[:, None] * (a - b)
-    return np.where((w > 0)[:, None], project_sphere(y, x, c, r), x)
+    step = w[:, None] * (a - b)
+    moved = np.any(step != 0, axis=1, keepdims=True)
+    return np.where(moved, project_sphere(x + step, x, c, r), x)
 
 
 def lookup_sequential(x, drags, c=(0, 0, 0), r=1.0):
@@ -47,13 +48,11 @@ def lookup_paper(x, drags, c=(0, 0, 0), r=1.0):
     """L(X) = proj(X + sum_k w_k(|X - B_k|) (A_k - B_k))."""
     x = np.asarray(x, float)
     s = np.zeros_like(x)
-    any_w = np.zeros(len(x), bool)
     for drag in drags:
         a, b = np.asarray(drag["source"], float), np.asarray(drag["target"], float)
         w = KERNELS[drag.get("kernel", "wendland")](np.linalg.norm(x - b, axis=-1), drag["radius"])
         s += w[:, None] * (a - b)
-        any_w |= w > 0
-    return np.where(any_w[:, None], project_sphere(x + s, x, c, r), x)
+    return np.where(np.any(s != 0, axis=1, keepdims=True), project_sphere(x + s, x, c, r), x)
 
 
 def intersect_sphere(o, d, c=(0, 0, 0), r=1.0):

@@ -49,8 +49,9 @@ class Surface(ABC):
         """Unsigned distance of (N, 3) numpy points to the surface."""
         ensure_variant()
         p = mi.Point3f(*np.asarray(points, dtype=np.float32).T)
-        q = self.project(p, p)
-        return np.linalg.norm(np.array(q, dtype=np.float64).T - np.asarray(points), axis=1)
+        q = np.array(self.project(p, mi.Point3f(dr.nan)), dtype=np.float64).T
+        d = np.linalg.norm(q - np.asarray(points), axis=1)
+        return np.where(np.isnan(d), np.inf, d)  # no nearest point (a sphere's centre)
 
     def project_np(self, points: np.ndarray) -> np.ndarray:
         """:meth:`project` on (N, 3) numpy points (points where it is undefined are kept)."""

@@ -1,0 +1,153 @@
+"""The edit maths against the numpy reference, for random stacks (hypothesis), and files."""
+
+import json
+
+import numpy as np
+import pytest
+import reference as ref
+from conftest import SPHERE_XML
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import mi_shadeedit as se
+
+
+def _unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v)
+
+
+unit_vectors = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: np.linalg.norm(v) > 0.2)
+
+
+@st.composite
+def drags(draw):
+    a = _unit(draw(unit_vectors))
+    step = np.asarray(draw(st.tuples(*[st.floats(-0.3, 0.3)] * 3)))
+    b = _unit(a + step) if draw(st.booleans()) else a.copy()  # zero-length drags too
+    length = np.linalg.norm(a - b)
+    # Radii where the warp does not fold (|D| < r / 2.2): there float32 and float64 agree.
+    radius = draw(st.floats(max(2.5 * length, 0.05), 2.0))
+    kernel = draw(st.sampled_from(["wendland", "inverse"]))
+    return se.Drag(tuple(a), tuple(b), kernel=kernel, radius=radius)
+
+
+POINTS = np.random.default_rng(0).normal(size=(3000, 3))
+POINTS /= np.linalg.norm(POINTS, axis=1, keepdims=True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(drags(), max_size=6), st.sampled_from(["sequential", "paper"]))
+def test_lookup_matches_numpy_reference(stack, mode):
+    edits = se.Edits(list(stack), mode=mode)
+    got = edits.lookup(POINTS)
+    fn = ref.lookup_sequential if mode == "sequential" else ref.lookup_paper
+    want = fn(POINTS, [g.to_dict() for g in stack])
+    assert np.isfinite(got).all()
+    assert np.abs(np.linalg.norm(got, axis=1) - 1).max() < 1e-5  # on the surface
+    # Composition amplifies rounding by the warps' Lipschitz constants (< 2 each here).
+    assert np.abs(got - want).max() < 1e-5 * 2 ** len(stack) + 1e-5
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(drags(), max_size=4), unit_vectors, st.sampled_from(["sequential", "paper"]))
+def test_zero_length_drag_changes_nothing(stack, p, mode):
+    a = tuple(_unit(p))
+    before = se.Edits(list(stack), mode=mode).lookup(POINTS)
+    after = se.Edits(list(stack) + [se.Drag(a, a, radius=0.5)], mode=mode).lookup(POINTS)
+    assert np.array_equal(before, after)
+
+
+def test_newest_drag_maps_target_to_what_source_showed():
+    # Sequential: L(B_n) equals the previous stack's L(A_n).
+    first = se.Drag((0, -1, 0), tuple(_unit((0.3, -1, 0.1))), radius=0.9)
+    second = se.Drag(tuple(_unit((0.2, -1, 0.3))), tuple(_unit((-0.2, -1, 0.0))), radius=1.0)
+    edits = se.Edits([first])
+    want = edits.lookup(np.array([second.source]))
+    edits.push(second)
+    got = edits.lookup(np.array([second.target]))
+    np.testing.assert_allclose(got, want, atol=1e-6)
+
+
+def test_kernels_as_written():
+    d = np.linspace(0, 2, 9)
+    w = se.Edits([se.Drag((0, 0, 1), (0, 0, 1), radius=1.0)])  # only to reach the variant
+    assert len(w) == 1
+    import drjit as dr
+    import mitsuba as mi
+
+    from mi_shadeedit.edits import inverse, wendland
+
+    np.testing.assert_allclose(np.array(wendland(mi.Float(d), mi.Float(1.0))),
+                               np.where(d < 1, (1 - d) ** 4 * (1 + 4 * d), 0), atol=1e-6)
+    np.testing.assert_allclose(np.array(inverse(mi.Float(d), mi.Float(0.5))),
+                               np.minimum(1, 0.5 / np.maximum(d, 1e-9)), atol=1e-6)
+    assert dr.all(wendland(mi.Float(1.0), mi.Float(1.0)) == 0)
+
+
+def test_undo_redo_stack():
+    e = se.Edits()
+    g1 = se.Drag((0, 0, 1), (0, 0.1, 0.99))
+    g2 = se.Drag((1, 0, 0), (0.99, 0.1, 0))
+    e.push(g1)
+    e.push(g2)
+    assert e.undo() == g2 and e.drags == [g1]
+    assert e.redo() == g2 and e.drags == [g1, g2]
+    assert e.redo() is None
+    e.undo()
+    e.push(g1)  # a new drag clears the redo history
+    assert e.redo() is None
+    assert se.Edits().undo() is None
+
+
+def test_undo_restores_the_previous_image_exactly():
+    s = se.Session(SPHERE_XML, width=64, height=64)
+    s.drag((-0.2, -0.95, 0.2), (0.1, -0.97, 0.0), radius=0.6)
+    one = s.render(spp=2, seed=4)
+    s.drag((0.5, -0.8, -0.3), (0.3, -0.9, -0.3))
+    two = s.render(spp=2, seed=4)
+    assert not np.array_equal(one, two)
+    s.undo()
+    assert np.array_equal(s.render(spp=2, seed=4), one)
+    s.redo()
+    assert np.array_equal(s.render(spp=2, seed=4), two)
+    s.undo()
+    s.undo()
+    unedited = se.Session(SPHERE_XML, width=64, height=64).render(spp=2, seed=4)
+    assert np.array_equal(s.render(spp=2, seed=4), unedited)
+
+
+def test_edit_file_round_trip(tmp_path):
+    e = se.Edits([se.Drag((0, 0, 1), (0, 0.1, 0.99), kernel="inverse", radius=0.4)], "paper")
+    path = tmp_path / "e.json"
+    e.save(path)
+    data = json.loads(path.read_text())
+    assert data == {"version": 1, "mode": "paper", "edits": [
+        {"type": "drag", "source": [0, 0, 1], "target": [0, 0.1, 0.99], "kernel": "inverse",
+         "radius": 0.4}]}
+    back = se.load_edits(path)
+    assert back.drags == e.drags and back.mode == "paper"
+
+
+def test_session_save_and_load_edits(tmp_path):
+    s = se.Session(SPHERE_XML, width=48, height=48)
+    s.drag((-0.2, -0.95, 0.2), (0.1, -0.97, 0.0), radius=0.6)
+    image = s.render(spp=1)
+    s.save_edits(tmp_path / "e.json")
+    t = se.Session(SPHERE_XML, width=48, height=48)
+    t.load_edits(tmp_path / "e.json")
+    assert np.array_equal(t.render(spp=1), image)
+
+
+@pytest.mark.parametrize("mode", ["sequential", "paper"])
+def test_default_surface_is_the_unit_sphere(mode):
+    e = se.Edits([se.Drag((0, -1, 0), tuple(_unit((0.2, -1, 0))), radius=0.8)], mode)
+    np.testing.assert_allclose(e.lookup(POINTS[:10]), e.lookup(POINTS[:10], se.Sphere()))
+    big = se.Sphere((1, 2, 3), 2.0)
+    pts = 2.0 * POINTS[:200] + np.array([1, 2, 3])
+    f = ref.lookup_sequential if mode == "sequential" else ref.lookup_paper
+    dr_ = [se.Drag(tuple(2.0 * np.array(g.source) + [1, 2, 3]),
+                   tuple(2.0 * np.array(g.target) + [1, 2, 3]), radius=1.6) for g in e.drags]
+    got = se.Edits(dr_, mode).lookup(pts, big)
+    want = f(pts, [g.to_dict() for g in dr_], c=(1, 2, 3), r=2.0)
+    np.testing.assert_allclose(got, want, atol=1e-5)
