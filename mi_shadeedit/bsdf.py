@@ -18,6 +18,26 @@ LOOKUP_ATTRIBUTE = "vertex_lookup"
 NORMALIZATIONS = ("paper", "energy")
 
 
+def phong_lambert(n, wi, wo, kd, ks, exponent, normalization: str = "paper"):
+    r"""Equation (3): :math:`I = k_s I_i \cos^n\gamma + k_d I_i \cos\alpha`, per unit irradiance.
+
+    All vectors are unit and in one frame: ``n`` the (looked-up) normal, ``wi`` towards the
+    viewer, ``wo`` towards the light. :math:`\alpha` is the angle between ``n`` and the light,
+    :math:`\gamma` the angle between the viewer and the light mirrored about ``n``; the
+    highlight needs the light in front of ``n``. ``energy`` normalisation returns
+    :math:`(k_d/\pi + k_s \frac{n+2}{2\pi}\cos^n\gamma)\cos\alpha` instead.
+    """
+    cos_alpha = dr.dot(n, wo)
+    mirrored = 2 * cos_alpha * n - wo
+    cos_gamma = dr.maximum(dr.dot(mirrored, wi), 0)
+    lit = cos_alpha > 0
+    cos_alpha = dr.maximum(cos_alpha, 0)
+    spec = dr.select(lit & (cos_gamma > 0), dr.power(cos_gamma, exponent), 0)
+    if normalization == "paper":
+        return kd * cos_alpha + ks * spec
+    return (kd * dr.inv_pi + ks * ((exponent + 2) * dr.inv_two_pi) * spec) * cos_alpha
+
+
 def _define_class():
     """Define the plugin class for the active variant (``mi.BSDF`` differs per variant)."""
 
@@ -117,7 +137,8 @@ def _define_class():
         def shading_normal(self, si: mi.SurfaceInteraction3f, active: mi.Bool) -> mi.Vector3f:
             """The looked-up normal in the local shading frame (own normal without an edit)."""
             has_lookup = si.shape.has_attribute(LOOKUP_ATTRIBUTE, active)
-            lookup = mi.Point3f(si.shape.eval_attribute_3(LOOKUP_ATTRIBUTE, si, active & has_lookup))
+            edited = active & has_lookup
+            lookup = mi.Point3f(si.shape.eval_attribute_3(LOOKUP_ATTRIBUTE, si, edited))
             n_obj = self.vertexmap.normal(self.surface.to_uv(lookup))
             n_world = dr.normalize(self.normal_to_world @ n_obj)
             n_local = si.to_local(n_world)
@@ -125,19 +146,11 @@ def _define_class():
 
         def _value(self, si, wo, active):
             """BSDF x cosine, and the activity mask (both directions above the true surface)."""
-            active &= (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
+            # A new mask (not &=): Dr.Jit updates arrays in place, and this one is the caller's.
+            active = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
             n = self.shading_normal(si, active)
-            cos_alpha = dr.dot(n, wo)
-            # gamma: angle between the view direction and the light mirrored about n.
-            r = 2 * cos_alpha * n - wo
-            cos_gamma = dr.maximum(dr.dot(r, si.wi), 0)
-            lit = cos_alpha > 0
-            cos_alpha = dr.maximum(cos_alpha, 0)
-            spec = dr.select(lit & (cos_gamma > 0), dr.power(cos_gamma, self.exponent), 0)
-            if self.normalization == "paper":
-                value = self.kd * cos_alpha + self.ks * spec  # equation (3)
-            else:
-                value = (self.kd * dr.inv_pi + self.ks * ((self.exponent + 2) * dr.inv_two_pi) * spec) * cos_alpha
+            value = phong_lambert(n, si.wi, wo, self.kd, self.ks, self.exponent,
+                                  self.normalization)
             return dr.select(active, value, 0), active
 
         def eval(self, ctx, si, wo, active=True):
@@ -166,7 +179,7 @@ def _define_class():
             bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
             bs.sampled_component = 0
             value, ok = self._value(si, wo, active)
-            ok &= bs.pdf > 0
+            ok = ok & (bs.pdf > 0)
             bs.pdf = dr.select(ok, bs.pdf, 0)
             return bs, dr.select(ok, value / bs.pdf, 0)
 

@@ -115,7 +115,7 @@ class Drag:
     @property
     def move(self) -> tuple[float, float, float]:
         """D = A - B, the move vector of equation (1) under backward lookup."""
-        return tuple(a - b for a, b in zip(self.source, self.target))
+        return tuple(a - b for a, b in zip(self.source, self.target, strict=True))
 
     def on(self, surface: Surface) -> Drag:
         """This drag with source and target snapped onto ``surface``.
@@ -127,7 +127,7 @@ class Drag:
         """
         pts = np.array([self.source, self.target])
         dist = surface.distance(pts)
-        for name, p, d in zip(("source", "target"), pts, dist):
+        for name, p, d in zip(("source", "target"), pts, dist, strict=True):
             if d > SURFACE_TOLERANCE * surface.size:
                 raise ShadeEditError(
                     f"drag {name} {p.round(4).tolist()} is {d:.3g} off the surface {surface!r}"

@@ -63,7 +63,7 @@ def intersect_sphere(o, d, c=(0, 0, 0), r=1.0):
     return np.where(disc >= 0, -b - np.sqrt(np.maximum(disc, 0)), np.nan)
 
 
-def phong_lambert(n, v, l, kd, ks, exponent, normalization="paper", n_true=None):
+def phong_lambert(n, v, l, kd, ks, exponent, normalization="paper", n_true=None):  # noqa: E741
     """Equation (3) per point: I = kd cos(alpha) + ks cos^n(gamma) (for unit irradiance).
 
     n: shading normal, v: towards the viewer, l: towards the light, all unit (N, 3).
