@@ -82,23 +82,27 @@ def cmd_render(args) -> None:
 
 
 def demo_scene() -> Path:
-    """Path of the packaged paper sphere scene."""
-    return Path(str(resources.files("mi_shadeedit.scenes") / "sphere.xml"))
-
-
-#: The demo's edit: grab the lower-right edge of the highlight and pull it outward, which
-#: stretches the round highlight into an ellipse and shifts the diffuse falloff around it.
-DEMO_DRAG = {"source": (-0.18, -0.967, 0.18), "target": (0.051, -0.997, -0.051), "radius": 0.8}
+    """Path of the paper's sphere scene: the installed copy, or the source tree's scenes/."""
+    try:
+        path = Path(str(resources.files("mi_shadeedit.scenes") / "sphere.xml"))
+    except ModuleNotFoundError:  # running from a source checkout that is not installed
+        path = Path(__file__).resolve().parents[1] / "scenes" / "sphere.xml"
+    if not path.is_file():
+        raise ShadeEditError(f"the demo scene is missing: {path}; reinstall mi_shadeedit")
+    return path
 
 
 def demo_images(spp: int = 16, size: int = 256, variant: str | None = None):
     """The paper's Fig. 4: (a) unedited, (b) edited, (c) and (d) the edit from other views."""
     from .session import Session
 
-    session = Session(demo_scene(), variant=variant)
+    scene = demo_scene()
+    session = Session(scene, variant=variant)
     res = (size, size)
     images = [session.render(spp=spp, resolution=res)]
-    session.drag(**DEMO_DRAG)
+    # Grab the lower-right edge of the highlight and pull it outward: the round highlight
+    # stretches into an ellipse and the diffuse falloff around it shifts.
+    session.load_edits(scene.parent / "fig1_edits.json")
     images.append(session.render(spp=spp, resolution=res))
     for azimuth, elevation in ((20, 20), (45, -10)):
         cam = session.camera(res, azimuth=azimuth, elevation=elevation)
