@@ -9,11 +9,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from importlib import resources
 from pathlib import Path
 
 from .errors import ShadeEditError
+from .fileio import atomic_output
 
 IMAGE_EXTENSIONS = (".png", ".exr", ".jpg", ".jpeg")
 
@@ -58,14 +58,8 @@ def write_image(path: Path, image) -> None:
     """Write an (H, W, 3) float image (EXR linear; PNG/JPEG sRGB 8-bit) atomically."""
     import mitsuba as mi
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".shadeedit-", suffix=path.suffix)
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:
         mi.util.write_bitmap(tmp, image, write_async=False)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def cmd_render(args) -> None:

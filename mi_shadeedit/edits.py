@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import drjit as dr
@@ -28,6 +27,7 @@ import mitsuba as mi
 import numpy as np
 
 from .errors import ShadeEditError
+from .fileio import atomic_output
 from .geometry import Sphere, Surface
 from .variant import ensure_variant
 
@@ -324,7 +324,8 @@ class Edits:
     def save(self, path: str | os.PathLike) -> None:
         """Write the edit file atomically (an existing file is replaced only on success)."""
         text = json.dumps(self.to_dict(), indent=2) + "\n"
-        atomic_write(path, text.encode())
+        with atomic_output(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Edits:
@@ -353,20 +354,3 @@ class Edits:
 def load_edits(path: str | os.PathLike) -> Edits:
     """Read an edit file (see :meth:`Edits.load`)."""
     return Edits.load(path)
-
-
-def atomic_write(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder, then rename."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise ShadeEditError(f"output folder does not exist: {folder}")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".shadeedit-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise

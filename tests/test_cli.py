@@ -1,6 +1,7 @@
 """The `shadeedit` command: render, demo, doctor, and one-line errors for bad input."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -179,3 +180,14 @@ def test_console_script_exit_code(tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [
         "shadeedit: error: scene file not found: nowhere.xml"]
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    out, edits = tmp_path / "o.png", tmp_path / "e.json"
+    assert main(["render", str(SPHERE_XML), "--spp", "1", "--resolution", "8x8",
+                 "-o", str(out)]) == 0
+    se.Edits().save(edits)
+    umask = os.umask(0)
+    os.umask(umask)
+    for p in (out, edits):
+        assert p.stat().st_mode & 0o777 == 0o666 & ~umask
