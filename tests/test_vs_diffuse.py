@@ -6,6 +6,8 @@ import pytest
 from conftest import ROOT
 
 MESH = str(ROOT / "scenes" / "meshes" / "uvsphere.ply")
+# A mesh without the lookup attribute (shaded with its own normal), from shared/meshes.
+SPOT = ROOT.parent / "shared" / "meshes" / "spot.obj"
 
 
 def _envmap():
@@ -32,7 +34,12 @@ LIGHTS = {
 
 
 def _scene(material, light, integrator, shape="mesh"):
-    obj = ({"type": "ply", "filename": MESH} if shape == "mesh" else {"type": "sphere"})
+    obj = {
+        "mesh": {"type": "ply", "filename": MESH},
+        "analytic": {"type": "sphere"},
+        "spot": {"type": "obj", "filename": str(SPOT),
+                 "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], 90).scale(1.2)},
+    }[shape]
     obj["bsdf"] = material
     return mi.load_dict({
         "type": "scene",
@@ -67,7 +74,7 @@ def _pair(light, integrator, spp, shape="mesh"):
     return a, b
 
 
-@pytest.mark.parametrize("shape", ["mesh", "analytic"])
+@pytest.mark.parametrize("shape", ["mesh", "analytic", "spot"])
 @pytest.mark.parametrize("light", ["directional", "point"])
 def test_direct_matches_diffuse(light, shape):
     a, b = _pair(light, {"type": "direct"}, spp=4, shape=shape)

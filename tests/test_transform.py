@@ -1,0 +1,31 @@
+"""Edits live in object space: they follow the object when the scene moves it."""
+
+import numpy as np
+from conftest import ROOT, SPHERE_XML
+
+import mi_shadeedit as se
+
+MOVED = ROOT / "tests" / "data" / "moved_sphere.xml"
+DRAG = ((-0.18, -0.967, 0.18), (0.051, -0.997, -0.051))
+
+
+def test_moved_scene_renders_the_same_edit():
+    here = se.Session(SPHERE_XML, width=96, height=96)
+    moved = se.Session(MOVED)
+    expected = np.eye(4)
+    expected[:3, :3] = 1.5 * np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    expected[:3, 3] = [1, 2, 0.5]
+    np.testing.assert_allclose(moved.to_world, expected, atol=1e-5)
+    for s in (here, moved):
+        s.drag(*DRAG, radius=0.8)
+    a, b = here.render(spp=4, seed=1), moved.render(spp=4, seed=1)
+    assert np.abs(a - b).max() < 2e-3
+    assert np.abs(a - se.Session(SPHERE_XML, width=96, height=96).render(spp=4, seed=1)).max() > 0.1
+
+
+def test_picking_returns_object_space_points():
+    here = se.Session(SPHERE_XML, width=96, height=96)
+    moved = se.Session(MOVED)
+    for px in [(30, 40), (50, 50), (70, 20)]:
+        np.testing.assert_allclose(here.pick(*px), moved.pick(*px), atol=2e-4)
+        assert abs(np.linalg.norm(moved.pick(*px)) - 1) < 1e-5
