@@ -228,9 +228,9 @@ class Session:
             raise ShadeEditError(f"pixel coordinates must be finite, got ({x}, {y})")
         sensor = self.camera(resolution)
         w, h = (int(v) for v in sensor.film().crop_size())
-        ray, _ = sensor.sample_ray(
-            0.0, 0.5, mi.Point2f((x + 0.5) / w, (y + 0.5) / h), mi.Point2f(0.5)
-        )
+        # Opaque: a literal pixel position would compile new kernels for every pick.
+        position = dr.opaque(mi.Point2f, ((x + 0.5) / w, (y + 0.5) / h))
+        ray, _ = sensor.sample_ray(0.0, 0.5, position, mi.Point2f(0.5))
         si = self.scene.ray_intersect(ray)
         hit = bool(dr.all(si.is_valid() & (si.shape == mi.ShapePtr(self.shape))))
         if hit:
