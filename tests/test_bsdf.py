@@ -1,0 +1,80 @@
+"""The shadeedit BSDF through Mitsuba's BSDF interface: eval, pdf and sample agree."""
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+import pytest
+
+N = 200_000
+
+
+def _bsdf(**kw):
+    return mi.load_dict({"type": "shadeedit", "kd": 0.5, "ks": 0.5, "exponent": 20, **kw})
+
+
+def _si(theta_i, n=N):
+    si = dr.zeros(mi.SurfaceInteraction3f, n)
+    si.wi = mi.Vector3f(float(np.sin(theta_i)), 0, float(np.cos(theta_i)))
+    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+    si.n = mi.Vector3f(0, 0, 1)
+    return si
+
+
+@pytest.mark.parametrize("normalization", ["paper", "energy"])
+def test_sample_agrees_with_eval_and_pdf(normalization):
+    bsdf = _bsdf(normalization=normalization)
+    ctx = mi.BSDFContext()
+    si = _si(0.6)
+    rng = np.random.default_rng(0)
+    s2 = mi.Point2f(*rng.random((2, N)).astype(np.float32))
+    bs, weight = bsdf.sample(ctx, si, mi.Float(0.5), s2)
+    value, pdf = bsdf.eval_pdf(ctx, si, bs.wo)
+    ok = np.array(bs.pdf) > 0
+    np.testing.assert_allclose(np.array(pdf)[ok], np.array(bs.pdf)[ok], rtol=1e-5)
+    np.testing.assert_allclose(np.array(weight)[:, ok], (np.array(value) / np.array(pdf))[:, ok],
+                               rtol=1e-4, atol=1e-6)
+    assert np.isfinite(np.array(weight)).all()
+
+
+def test_paper_mode_is_equation_3_in_the_local_frame():
+    bsdf = _bsdf()
+    theta_i = 0.4
+    si = _si(theta_i, 1000)
+    rng = np.random.default_rng(1)
+    wo = rng.normal(size=(1000, 3))
+    wo[:, 2] = np.abs(wo[:, 2])
+    wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+    got = np.array(bsdf.eval(mi.BSDFContext(), si, mi.Vector3f(*wo.T.astype(np.float32))))[0]
+    wi = np.array([np.sin(theta_i), 0, np.cos(theta_i)])
+    r = 2 * wo[:, 2:3] * np.array([0, 0, 1]) - wo  # light mirrored about n = z
+    want = 0.5 * wo[:, 2] + 0.5 * np.maximum(r @ wi, 0) ** 20
+    np.testing.assert_allclose(got, want, atol=2e-5)
+
+
+@pytest.mark.parametrize("theta_i", [0.0, 0.5, 1.0, 1.4])
+def test_energy_mode_albedo(theta_i):
+    # Hemispherical albedo by Monte Carlo over the BSDF's own sampling: equals kd with ks = 0,
+    # and never exceeds kd + ks = 1 (normalised Phong reaches 1 at normal incidence only).
+    ctx = mi.BSDFContext()
+    s2 = mi.Point2f(*np.random.default_rng(2).random((2, N)).astype(np.float32))
+    for ks, lo, hi in [(0.0, 0.49, 0.51), (0.5, 0.5, 1.0)]:
+        bsdf = _bsdf(normalization="energy", ks=ks)
+        _, weight = bsdf.sample(ctx, _si(theta_i), mi.Float(0.5), s2)
+        w = np.array(weight)[0]
+        albedo, err = w.mean(), 4 * w.std() / np.sqrt(N)  # 4 standard errors
+        assert lo - err <= albedo <= hi + err, (ks, albedo, err)
+
+
+def test_below_the_surface_is_black():
+    bsdf = _bsdf()
+    si = _si(0.3, 4)
+    wo = mi.Vector3f([0, 0, 0.5, 0.1], [0, 0, 0, 0], [-1, -0.2, -0.8, -0.99])
+    assert np.all(np.array(bsdf.eval(mi.BSDFContext(), si, dr.normalize(wo))) == 0)
+    assert np.all(np.array(bsdf.pdf(mi.BSDFContext(), si, dr.normalize(wo))) == 0)
+
+
+def test_bad_parameters():
+    with pytest.raises(Exception, match="unknown normalization"):
+        _bsdf(normalization="physical")
+    with pytest.raises(Exception, match="unknown surface"):
+        _bsdf(surface="torus")
