@@ -1,0 +1,85 @@
+"""Memory: peak RSS of a process that edits a big mesh with many drags, vs an unedited render."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from mi_shadeedit.geometry.uvsphere import write_uv_sphere
+
+from .core import Config, Row, benchmark
+from .scenes import ROOT, write_scene
+from .timing import median
+
+NAME = "memory"
+
+
+def segments_for(vertices: int) -> tuple[int, int]:
+    """UV-sphere segments (U, V = U / 2) with at least ``vertices`` = (U + 1)(V + 1) vertices."""
+    v = max(2, math.ceil((math.sqrt(1 + 8 * vertices) - 3) / 4))
+    return 2 * v, v
+
+
+def measure(scene: Path, drags: int, size: int) -> dict:
+    """Run the child process once and return its report."""
+    cmd = [sys.executable, "-m", "benchmarks._memory_child", str(scene), str(drags), str(size)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {proc.stderr.strip()}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@benchmark(NAME, order=50)
+def run(cfg: Config) -> Iterator[Row]:
+    """peak RSS editing a 1e6-vertex sphere mesh with 64 drags (own process); baseline: unedited."""
+    vertices = cfg.pick(1_000_000, 10_000)
+    drags = cfg.pick(64, 8)
+    size = cfg.pick(256, 32)
+    repeats = min(cfg.repeats, 3)  # peak RSS barely varies; each run loads the mesh anew
+    with tempfile.TemporaryDirectory(prefix="shadeedit-mem-") as tmp:
+        mesh = Path(tmp) / "sphere.ply"
+        write_uv_sphere(mesh, segments_for(vertices))
+        scene = write_scene(tmp, "big-sphere.xml", mesh=mesh)
+        edited, plain = [], []
+        for _ in range(repeats):
+            plain.append(measure(scene, 0, size))
+            edited.append(measure(scene, drags, size))
+    rss = [r["peak_mib"] for r in edited]
+    rss0 = [r["peak_mib"] for r in plain]
+    n = edited[0]["vertices"]
+    t, t0 = median(rss), median(rss0)
+    yield Row(
+        NAME,
+        f"{n:,} vertices, {drags} drags, render {size}x{size} 1 spp",
+        "MiB",
+        t,
+        rss,
+        baseline="unedited render",
+        baseline_value=t0,
+        baseline_runs=rss0,
+        ratio=t / t0,
+        ratio_label="x unedited",
+        target="state it",
+        info={
+            "extra_mib": t - t0,
+            "peak_mib_after_stage": edited[0]["peak_mib_after"],
+            "peak_mib_after_stage_unedited": plain[0]["peak_mib_after"],
+            "rss_mib_after_stage": edited[0]["rss_mib_after"],
+            "rss_mib_after_stage_unedited": plain[0]["rss_mib_after"],
+            "edit_s": median([r["edit_s"] for r in edited]),
+            "load_s": median([r["load_s"] for r in edited]),
+            "mesh_file_mib": mesh_size(n),
+            "ru_maxrss_mib": [r["ru_maxrss_mib"] for r in edited],
+            "how": "one process per run (python -m benchmarks._memory_child), VmHWM",
+        },
+    )
+
+
+def mesh_size(vertices: int) -> float:
+    """Approximate size of the PLY: 11 floats per vertex, ~2 triangles per vertex."""
+    return (vertices * 11 * 4 + 2 * vertices * 13) / 2**20
