@@ -39,7 +39,8 @@ def _ratio(row: Row | dict) -> str:
         return "—"
     if "share" in label:
         return f"{r:.0%} {label}"
-    return f"{_num(r)} {label}"
+    # Three decimals below 10, so that a ratio just over a target does not print as on it.
+    return f"{r:.3f} {label}" if abs(r) < 10 else f"{_num(r)} {label}"
 
 
 def _met(met: bool | None) -> str:
