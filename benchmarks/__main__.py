@@ -3,7 +3,8 @@
 Options: ``--smoke`` (tiny sizes, one repeat: proves the suite works), ``--repeats N``,
 ``--only NAME`` (repeatable; a substring of a benchmark name), ``--list``, ``--variant``,
 ``--markdown`` (print the Markdown table at the end). The exit status is 1 only if a
-benchmark raised; a missed target never fails the run.
+benchmark raised; a missed target never fails the run. A smoke run judges no target (its sizes
+are not the targets'): ``met`` is left empty and recorded as ``info["met_at_smoke_size"]``.
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{b.name}: {b.description}", flush=True)
         try:
             for row in b.fn(cfg):
+                if cfg.smoke and row.met is not None:
+                    # Targets are about the full sizes; a smoke run only proves the code runs.
+                    row.info["met_at_smoke_size"], row.met = row.met, None
                 rows.append(row)
                 print(console_line(row), flush=True)
         except Exception:  # report and go on: one broken benchmark must not hide the others
