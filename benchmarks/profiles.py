@@ -5,9 +5,9 @@ interleaved, the current code against variants of it:
 
 - ``frame``: the shadeedit BSDF with parts of its shading normal removed, against ``diffuse``
   (kernel execution time from Dr.Jit's kernel history, and wall time).
-- ``edits``: ``Edits.lookup_dr`` against prototypes that skip a drag for a packet of points
-  outside its support (``dr.if_stmt``), in its loop or unrolled with the drag values as
-  opaque scalars, on mesh-ordered and on shuffled points.
+- ``edits``: ``Edits.lookup_dr`` (a loop that skips a drag for packets of points outside its
+  support, ``dr.if_stmt``) against the same loop without skipping, and against the drags
+  unrolled with their values as opaque scalars, on mesh-ordered and on shuffled points.
 
 The variants are prototypes for proposed core changes; they monkeypatch nothing permanently.
 """
@@ -100,63 +100,44 @@ def profile_frame(size: int = 1024, spp: int = 4, repeats: int = 7) -> None:
 
 
 # ---------------------------------------------------------------------------- edits
-def _warp_skipping(x, a, b, radius, kernel_id, surface):
-    """``edits.warp``, skipped (per SIMD packet) where the wendland kernel is exactly zero.
-
-    The test is on the squared distance with a margin of a few ulps, so it is cheap and every
-    point of the support is inside it: outside, ``warp`` would return ``x`` unchanged anyway,
-    so the result is bit for bit that of ``warp``.
-    """
-    d2 = dr.squared_norm(x - b)
-    support = (kernel_id != 0) | (d2 < radius * radius * (1 + 1e-5))
-
-    def moved(x, a, b, radius, kernel_id):
-        return edits_mod.warp(x, a, b, radius, kernel_id, surface)
-
-    def kept(x, a, b, radius, kernel_id):
-        return mi.Point3f(x)
-
-    return dr.if_stmt(
-        args=(x, a, b, radius, kernel_id), cond=support, true_fn=moved, false_fn=kept
-    )
-
-
-def _lookup_skipping(edits: Edits, x: mi.Point3f, surface) -> mi.Point3f:
+def _lookup_without_skipping(edits: Edits, x: mi.Point3f, surface) -> mi.Point3f:
+    """The loop before packet skipping: every drag does the full work for every point."""
     buf = mi.Float(edits_mod.pack(edits.drags))
     count = dr.opaque(mi.UInt32, len(edits.drags))
 
     def body(k, p):
         k = k - 1
-        a, b, r, kid = edits_mod._gather_drag(buf, k)  # noqa: SLF001
-        return k, mi.Point3f(_warp_skipping(p, a, b, r, kid, surface))
+        b, r, kid = edits_mod._gather_reach(buf, k)  # noqa: SLF001
+        a = edits_mod._gather_source(buf, k)  # noqa: SLF001
+        return k, edits_mod.warp(p, a, b, r, kid, surface)
 
     _, p = dr.while_loop(state=(mi.UInt32(count), mi.Point3f(x)), cond=lambda k, p: k > 0,
                          body=body)
     return p
 
 
-def _lookup_unrolled_skipping(edits: Edits, x: mi.Point3f, surface) -> mi.Point3f:
+def _lookup_unrolled(edits: Edits, x: mi.Point3f, surface) -> mi.Point3f:
     """One traced block per drag, its values as opaque scalars (no per-lane gathers).
 
-    Compiles once per drag *count* (not per value): a new count is a new kernel.
+    Compiles once per drag *count* (not per value), and traces K blocks in Python per call.
     """
     p = mi.Point3f(x)
     for g in reversed(edits.drags):
-        a, b = dr.opaque(mi.Point3f, g.source), dr.opaque(mi.Point3f, g.target)
-        r = dr.opaque(mi.Float, g.radius)
+        a = dr.opaque(mi.Point3f, g.source)
+        b, r = dr.opaque(mi.Point3f, g.target), dr.opaque(mi.Float, g.radius)
         kid = dr.opaque(mi.UInt32, edits_mod.KERNELS.index(g.kernel))
-        p = mi.Point3f(_warp_skipping(p, a, b, r, kid, surface))
+        p = edits_mod._warp_where_supported(p, lambda a=a: a, b, r, kid, surface)  # noqa: SLF001
     return p
 
 
 def profile_edits(vertices: int = 1_000_000, drags: int = 64, repeats: int = 7) -> None:
-    """``lookup_dr`` against packet-skipping prototypes, on mesh-ordered and shuffled points."""
+    """``lookup_dr`` against its predecessor and an unrolled prototype, in two point orders."""
     surface = Sphere()
     sets = [Edits(random_drags(drags, seed=i)) for i in range(repeats + 1)]
     variants = {
-        "lookup_dr": lambda e, x: e.lookup_dr(x, surface),
-        "loop + skipping": lambda e, x: _lookup_skipping(e, x, surface),
-        "unrolled + skipping": lambda e, x: _lookup_unrolled_skipping(e, x, surface),
+        "lookup_dr (as is)": lambda e, x: e.lookup_dr(x, surface),
+        "loop without skipping": lambda e, x: _lookup_without_skipping(e, x, surface),
+        "unrolled, opaque values": lambda e, x: _lookup_unrolled(e, x, surface),
     }
     results = {}
     for order in ("mesh order", "shuffled"):

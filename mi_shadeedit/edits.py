@@ -11,8 +11,9 @@ L(X). One drag is the warp
 - ``paper``: the literal sum of equation (1),
   :math:`L(X) = \mathrm{proj}(X + \sum_k w_k(|X - B_k|) (A_k - B_k))`.
 
-Drag values live in one opaque Float buffer read with ``dr.gather`` inside a symbolic loop, so a
-single compiled kernel serves any number of vertices, any number of drags and any values.
+Drag values live in one Float buffer read with ``dr.gather`` inside a symbolic loop, so a
+single compiled kernel serves any number of vertices, any number of drags and any values. A
+SIMD packet of points outside a drag's radius skips that drag (``dr.if_stmt``).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ DEFAULT_RADIUS_FACTOR = 3.0
 #: Source and target may lie at most this fraction of the surface size off the surface.
 SURFACE_TOLERANCE = 0.05
 
-# Layout of one drag in the packed buffer: A (3), B (3), radius, kernel id.
+# Floats per drag in the packed buffer (see pack).
 _STRIDE = 8
 
 
@@ -161,25 +162,31 @@ class Drag:
 
 
 def pack(drags: list[Drag]) -> np.ndarray:
-    """Drags as the flat float32 buffer the kernels gather from."""
+    """Drags as the flat float32 buffer the loop kernels gather from.
+
+    Per drag: B, signed radius, A, padding. The radius is negated for the ``inverse`` kernel,
+    so that deciding whether a drag reaches a point needs 4 gathers, not 8.
+    """
     out = np.zeros((len(drags), _STRIDE), dtype=np.float32)
     for i, g in enumerate(drags):
-        out[i, 0:3] = g.source
-        out[i, 3:6] = g.target
-        out[i, 6] = g.radius
-        out[i, 7] = KERNELS.index(g.kernel)
+        out[i, 0:3] = g.target
+        out[i, 3] = g.radius if g.kernel == "wendland" else -g.radius
+        out[i, 4:7] = g.source
     return out.ravel()
 
 
-def _gather_drag(buf: mi.Float, k: mi.UInt32):
-    base = k * _STRIDE
+def _gather(buf: mi.Float, k: mi.UInt32, offset: int, n: int):
+    return [dr.gather(mi.Float, buf, k * _STRIDE + offset + i) for i in range(n)]
 
-    def g(i):
-        return dr.gather(mi.Float, buf, base + i)
 
-    a = mi.Point3f(g(0), g(1), g(2))
-    b = mi.Point3f(g(3), g(4), g(5))
-    return a, b, g(6), mi.UInt32(g(7))
+def _gather_reach(buf: mi.Float, k: mi.UInt32):
+    """B, radius and kernel id of drag ``k``."""
+    bx, by, bz, signed_r = _gather(buf, k, 0, 4)
+    return mi.Point3f(bx, by, bz), dr.abs(signed_r), mi.UInt32(dr.select(signed_r < 0, 1, 0))
+
+
+def _gather_source(buf: mi.Float, k: mi.UInt32) -> mi.Point3f:
+    return mi.Point3f(*_gather(buf, k, 4, 3))
 
 
 def warp(x: mi.Point3f, a, b, radius, kernel_id, surface: Surface) -> mi.Point3f:
@@ -193,13 +200,63 @@ def warp(x: mi.Point3f, a, b, radius, kernel_id, surface: Surface) -> mi.Point3f
     return dr.select(dr.any(step != 0), surface.project(x + step, x), x)
 
 
+def _in_support(x, b, radius, kernel_id) -> mi.Bool:
+    """Where the drag's kernel may be non-zero: a cheap test, a few ulps generous.
+
+    Most vertex-drag pairs lie outside a wendland kernel's radius; branching on this lets whole
+    SIMD packets skip the kernel and the projection. Points that pass but lie outside get
+    w = 0 from :func:`warp`, so results are bit for bit those without the branch.
+    """
+    return (kernel_id != 0) | (dr.squared_norm(x - b) < radius * radius * (1 + 1e-5))
+
+
+def _warp_where_supported(p, a, b, radius, kernel_id, surface):
+    """:func:`warp`, skipped by packets of points the drag cannot reach.
+
+    ``a`` returns A: the loop gathers it only where the drag reaches.
+    """
+
+    def moved(p, b, r, k):
+        return warp(p, a(), b, r, k, surface)
+
+    return dr.if_stmt(
+        args=(p, b, radius, kernel_id),
+        cond=_in_support(p, b, radius, kernel_id),
+        true_fn=moved,
+        false_fn=lambda p, b, r, k: mi.Point3f(p),
+        label="shadeedit_warp",
+    )
+
+
+def _move_where_supported(x, s, a, b, radius, kernel_id):
+    """s + w(|X - B|) (A - B): one term of the sum in equation (1), skipped like the warp."""
+
+    def moved(x, s, b, r, k):
+        return mi.Vector3f(s + _kernel(k, dr.norm(x - b), r) * (a() - b))
+
+    return dr.if_stmt(
+        args=(x, s, b, radius, kernel_id),
+        cond=_in_support(x, b, radius, kernel_id),
+        true_fn=moved,
+        false_fn=lambda x, s, b, r, k: mi.Vector3f(s),
+        label="shadeedit_move",
+    )
+
+
+def _project_sum(x, s, surface):
+    return dr.select(dr.any(s != 0), surface.project(x + s, x), x)
+
+
 def lookup_sequential(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: Surface):
-    r""":math:`L = W_1 \circ \dots \circ W_n`: apply the newest drag first."""
+    r""":math:`L = W_1 \circ \dots \circ W_n`: apply the newest drag first.
+
+    A symbolic loop over the drags gathered from ``buf``: one kernel for any count.
+    """
 
     def body(k, p):
         k = k - 1
-        a, b, r, kid = _gather_drag(buf, k)
-        return k, warp(p, a, b, r, kid, surface)
+        b, r, kid = _gather_reach(buf, k)
+        return k, _warp_where_supported(p, lambda: _gather_source(buf, k), b, r, kid, surface)
 
     _, p = dr.while_loop(
         state=(mi.UInt32(count), mi.Point3f(x)),
@@ -215,9 +272,8 @@ def lookup_paper(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: Surfac
     r"""Equation (1) literally: :math:`L(X) = \mathrm{proj}(X + \sum_k w_k(X) D_k)`."""
 
     def body(k, s):
-        a, b, r, kid = _gather_drag(buf, k)
-        w = _kernel(kid, dr.norm(x - b), r)
-        return k + 1, mi.Vector3f(s + w * (a - b))
+        b, r, kid = _gather_reach(buf, k)
+        return k + 1, _move_where_supported(x, s, lambda: _gather_source(buf, k), b, r, kid)
 
     _, s = dr.while_loop(
         state=(mi.UInt32(0), mi.Vector3f(0)),
@@ -226,7 +282,7 @@ def lookup_paper(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: Surfac
         labels=("k", "s"),
         label="shadeedit_paper",
     )
-    return dr.select(dr.any(s != 0), surface.project(x + s, x), x)
+    return _project_sum(x, s, surface)
 
 
 @dataclass
@@ -277,7 +333,11 @@ class Edits:
 
     # --------------------------------------------------------------- lookup
     def lookup_dr(self, x: mi.Point3f, surface: Surface) -> mi.Point3f:
-        """L(X) for Dr.Jit points (the hot path; compiles once for any count and values)."""
+        """L(X) for Dr.Jit points: the hot path.
+
+        One symbolic loop over the drags: a single kernel serves every vertex count, drag count
+        and drag value, so neither moving nor adding a drag compiles anything.
+        """
         if not self.drags:
             return mi.Point3f(x)
         buf = mi.Float(pack(self.drags))

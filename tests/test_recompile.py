@@ -123,6 +123,17 @@ def test_lookup_dr_compiles_nothing_when_drag_values_change(mode, count):
     assert k.compiled == 0 and k.from_disk == 0, k  # ... from kernels already in memory
 
 
+def test_adding_drags_compiles_nothing_either():
+    # One symbolic loop serves every drag count.
+    x = sphere_points(1000 + int(fresh_float() * 1000))  # a width no cache has seen
+    surface = se.Sphere()
+    dr.eval(se.Edits(drags(2, seed=0)).lookup_dr(x, surface))
+    with Kernels() as k:
+        for count in (3, 5, 9):
+            dr.eval(se.Edits(drags(count, seed=count)).lookup_dr(x, surface))
+    assert k.launches >= 3 and k.compiled == 0 and k.from_disk == 0, k
+
+
 def test_session_drag_and_render_compiles_nothing_when_a_drag_moves():
     """Edit + render cycles: a fixed drag, and a newest one moved (undo, drag) each frame."""
     s = se.Session(SPHERE_XML, width=32, height=32)
