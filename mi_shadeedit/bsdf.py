@@ -92,8 +92,9 @@ def _define_class():
         between it and the light, :math:`\gamma` the angle between the view direction and the
         light mirrored about it. Any other shape is shaded with its own normal. The light
         geometry (directions, visibility, the hemisphere test) stays that of the true surface.
-        Sampling is cosine-weighted on the true hemisphere, so ``direct`` and ``path`` work with
-        every emitter.
+        Sampling mixes a cosine-weighted hemisphere with a cos^n lobe about the mirrored view
+        direction, in proportion to the energy of each term, so ``direct`` and ``path`` work
+        with every emitter and highlights from area and environment lights converge quickly.
 
         .. tabs::
 
@@ -144,43 +145,74 @@ def _define_class():
             n_local = si.to_local(n_world)
             return dr.select(has_lookup, n_local, mi.Vector3f(0, 0, 1))
 
-        def _value(self, si, wo, active):
-            """BSDF x cosine, and the activity mask (both directions above the true surface)."""
-            # A new mask (not &=): Dr.Jit updates arrays in place, and this one is the caller's.
-            active = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
-            n = self.shading_normal(si, active)
+        def _above(self, si, wo):
+            """Both directions above the true surface (the light geometry is not edited)."""
+            return (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
+
+        def _value(self, n, si, wo, active):
+            """BSDF x cosine for the looked-up normal ``n`` (local frame)."""
             value = phong_lambert(n, si.wi, wo, self.kd, self.ks, self.exponent,
                                   self.normalization)
-            return dr.select(active, value, 0), active
+            return dr.select(active & self._above(si, wo), value, 0)
+
+        def _specular_probability(self) -> mi.Float:
+            """Share of samples drawn from the Phong lobe: its share of the reflected energy.
+
+            The diffuse term reflects kd; the specular one ks (``energy``) or ks 2/(n+1)
+            (``paper``, where cos^n carries no normalisation).
+            """
+            kd, ks = dr.mean(self.kd), dr.mean(self.ks)
+            if self.normalization == "paper":
+                ks = ks * 2 / (self.exponent + 1)
+            return dr.select(kd + ks > 0, ks / (kd + ks), 0)
+
+        def _pdf(self, n, si, wo, active):
+            """Mixture of cosine-weighted hemisphere and a cos^n lobe about the mirrored view."""
+            p_spec = self._specular_probability()
+            mirrored = 2 * dr.dot(n, si.wi) * n - si.wi
+            cos_lobe = dr.maximum(dr.dot(wo, mirrored), 0)
+            lobe = (self.exponent + 1) * dr.inv_two_pi * dr.power(cos_lobe, self.exponent)
+            lobe = dr.select(cos_lobe > 0, lobe, 0)
+            pdf = (1 - p_spec) * mi.warp.square_to_cosine_hemisphere_pdf(wo) + p_spec * lobe
+            return dr.select(active & self._above(si, wo), pdf, 0)
 
         def eval(self, ctx, si, wo, active=True):
             if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection):
                 return mi.Color3f(0)
-            value, _ = self._value(si, wo, active)
-            return value
+            return self._value(self.shading_normal(si, active), si, wo, active)
 
         def pdf(self, ctx, si, wo, active=True):
             if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection):
                 return mi.Float(0)
-            ok = (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
-            return dr.select(ok & active, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0)
+            return self._pdf(self.shading_normal(si, active), si, wo, active)
 
         def eval_pdf(self, ctx, si, wo, active=True):
-            return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+            if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection):
+                return mi.Color3f(0), mi.Float(0)
+            n = self.shading_normal(si, active)
+            return self._value(n, si, wo, active), self._pdf(n, si, wo, active)
 
         def sample(self, ctx, si, sample1, sample2, active=True):
             bs = dr.zeros(mi.BSDFSample3f)
             if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection):
                 return bs, mi.Color3f(0)
+            n = self.shading_normal(si, active)
+            # Diffuse: cosine-weighted, exactly as Mitsuba's `diffuse` samples (same numbers).
             wo = mi.warp.square_to_cosine_hemisphere(sample2)
-            bs.wo = wo
-            bs.pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
+            # Specular: cos^n about the view mirrored at n (gamma is symmetric in wi, wo).
+            cos_t = dr.power(sample2.x, 1 / (self.exponent + 1))
+            sin_t = dr.safe_sqrt(1 - cos_t * cos_t)
+            sin_p, cos_p = dr.sincos(dr.two_pi * sample2.y)
+            mirrored = 2 * dr.dot(n, si.wi) * n - si.wi
+            lobe = mi.Frame3f(mirrored).to_world(
+                mi.Vector3f(sin_t * cos_p, sin_t * sin_p, cos_t))
+            bs.wo = dr.select(sample1 < self._specular_probability(), lobe, wo)
+            bs.pdf = self._pdf(n, si, bs.wo, active)
             bs.eta = 1.0
             bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
             bs.sampled_component = 0
-            value, ok = self._value(si, wo, active)
-            ok = ok & (bs.pdf > 0)
-            bs.pdf = dr.select(ok, bs.pdf, 0)
+            ok = bs.pdf > 0
+            value = self._value(n, si, bs.wo, active & ok)
             return bs, dr.select(ok, value / bs.pdf, 0)
 
         def eval_diffuse_reflectance(self, si, active=True):

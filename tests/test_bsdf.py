@@ -78,3 +78,41 @@ def test_bad_parameters():
         _bsdf(normalization="physical")
     with pytest.raises(Exception, match="unknown surface"):
         _bsdf(surface="torus")
+
+
+def _uniform_hemisphere(n, seed):
+    s = np.random.default_rng(seed).random((2, n)).astype(np.float32)
+    wo = mi.warp.square_to_uniform_hemisphere(mi.Point2f(*s))
+    return wo, 1 / (2 * np.pi)
+
+
+@pytest.mark.parametrize("theta_i, lobe_inside", [(0.0, True), (1.2, False)])
+@pytest.mark.parametrize("normalization", ["paper", "energy"])
+def test_pdf_integrates_to_one(theta_i, lobe_inside, normalization):
+    # Over the hemisphere: 1 when the specular lobe lies above the horizon; less where part of
+    # it falls below the surface (those samples are rejected, not redistributed).
+    bsdf = _bsdf(normalization=normalization, exponent=20)
+    wo, density = _uniform_hemisphere(N, 3)
+    pdf = np.array(bsdf.pdf(mi.BSDFContext(), _si(theta_i), wo))
+    total, err = pdf.mean() / density, 4 * pdf.std() / density / np.sqrt(N)
+    if lobe_inside:
+        assert abs(total - 1) < err + 1e-3, (total, err)
+    else:
+        assert total < 1 + err
+
+
+def test_mixture_sampling_beats_cosine_sampling_on_a_highlight():
+    # The albedo estimator's spread with the BSDF's own sampling against cosine-only
+    # sampling of the same BSDF: the lobe must make a sharp highlight far less noisy.
+    bsdf = _bsdf(normalization="energy", ks=0.6, kd=0.2, exponent=200)
+    ctx, si = mi.BSDFContext(), _si(0.3)
+    rng = np.random.default_rng(4)
+    s1 = mi.Float(rng.random(N).astype(np.float32))
+    s2 = mi.Point2f(*rng.random((2, N)).astype(np.float32))
+    _, weight = bsdf.sample(ctx, si, s1, s2)
+    mixture = np.array(weight)[0]
+    wo = mi.warp.square_to_cosine_hemisphere(s2)
+    cosine = np.array(bsdf.eval(ctx, si, wo))[0] / np.array(
+        mi.warp.square_to_cosine_hemisphere_pdf(wo))
+    assert abs(mixture.mean() - cosine.mean()) < 4 * cosine.std() / np.sqrt(N)  # same answer
+    assert mixture.std() < 0.25 * cosine.std()
