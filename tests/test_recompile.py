@@ -19,42 +19,7 @@ import pytest
 from conftest import SPHERE_XML
 
 import mi_shadeedit as se
-
-
-class Kernels:
-    """Kernels launched inside a ``with`` block, by how Dr.Jit obtained them.
-
-    drjit 1.5 history entries of type ``KernelType.JIT`` carry ``cache_hit`` (found in
-    memory or on disk) and ``cache_disk`` (loaded from the on-disk cache); a kernel with
-    neither was compiled.
-    """
-
-    def __enter__(self):
-        dr.sync_thread()
-        self._flag = dr.flag(dr.JitFlag.KernelHistory)
-        dr.set_flag(dr.JitFlag.KernelHistory, True)
-        dr.kernel_history()  # drain
-        return self
-
-    def __exit__(self, *exc):
-        dr.sync_thread()
-        self.entries = [e for e in dr.kernel_history() if e["type"] == dr.KernelType.JIT]
-        dr.set_flag(dr.JitFlag.KernelHistory, self._flag)
-
-    @property
-    def launches(self) -> int:
-        return len(self.entries)
-
-    @property
-    def compiled(self) -> int:
-        return sum(1 for e in self.entries if not e["cache_hit"] and not e["cache_disk"])
-
-    @property
-    def from_disk(self) -> int:
-        return sum(1 for e in self.entries if e["cache_disk"])
-
-    def __repr__(self) -> str:
-        return f"Kernels(launches={self.launches}, compiled={self.compiled}, disk={self.from_disk})"
+from mi_shadeedit.kernels import KernelLog as Kernels
 
 
 def fresh_float() -> float:
@@ -93,7 +58,7 @@ def test_counter_sees_a_first_compilation_and_then_a_cache_hit():
     with Kernels() as again:
         dr.eval(x.x * c + 1)
     assert first.compiled == 1, first
-    assert again.launches == 1 and again.compiled == 0 and again.from_disk == 0, again
+    assert again.launches == 1 and again.compiled == 0 and again.disk_hits == 0, again
 
 
 def test_counter_sees_values_baked_into_a_kernel():
@@ -120,7 +85,7 @@ def test_lookup_dr_compiles_nothing_when_drag_values_change(mode, count):
         for seed in range(1, 4):
             dr.eval(se.Edits(drags(count, seed), mode).lookup_dr(x, surface))
     assert k.launches >= 3, k  # it really ran ...
-    assert k.compiled == 0 and k.from_disk == 0, k  # ... from kernels already in memory
+    assert k.compiled == 0 and k.disk_hits == 0, k  # ... from kernels already in memory
 
 
 def test_adding_drags_compiles_nothing_either():
@@ -131,7 +96,7 @@ def test_adding_drags_compiles_nothing_either():
     with Kernels() as k:
         for count in (3, 5, 9):
             dr.eval(se.Edits(drags(count, seed=count)).lookup_dr(x, surface))
-    assert k.launches >= 3 and k.compiled == 0 and k.from_disk == 0, k
+    assert k.launches >= 3 and k.compiled == 0 and k.disk_hits == 0, k
 
 
 def test_session_drag_and_render_compiles_nothing_when_a_drag_moves():
@@ -151,7 +116,7 @@ def test_session_drag_and_render_compiles_nothing_when_a_drag_moves():
     with Kernels() as k:
         images = [cycle(g) for g in moving[1:]]
     assert k.launches >= 2 * len(images), k
-    assert k.compiled == 0 and k.from_disk == 0, k
+    assert k.compiled == 0 and k.disk_hits == 0, k
     assert not np.array_equal(images[0], images[1])  # the drags really differed
 
 
@@ -167,7 +132,7 @@ def test_session_apply_compiles_nothing_when_the_last_drag_changes():
             s.apply()
             s.render(spp=1)
     assert k.launches >= 2 * 2, k
-    assert k.compiled == 0 and k.from_disk == 0, k
+    assert k.compiled == 0 and k.disk_hits == 0, k
 
 
 def test_picking_a_new_pixel_compiles_nothing():
@@ -178,4 +143,4 @@ def test_picking_a_new_pixel_compiles_nothing():
         for i in range(3):
             s.pick(28 + i + fresh_float() - 1, 30.0)  # sub-pixel positions never seen before
     assert k.launches >= 3, k
-    assert k.compiled == 0 and k.from_disk == 0, k
+    assert k.compiled == 0 and k.disk_hits == 0, k
