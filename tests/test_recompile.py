@@ -144,3 +144,21 @@ def test_picking_a_new_pixel_compiles_nothing():
             s.pick(28 + i + fresh_float() - 1, 30.0)  # sub-pixel positions never seen before
     assert k.launches >= 3, k
     assert k.compiled == 0 and k.disk_hits == 0, k
+
+
+def test_material_parameters_change_without_compiling():
+    """kd, ks and n are opaque: new values re-render from the same kernels."""
+    s = se.Session(SPHERE_XML, width=32, height=32)
+    keys = {name: next(k for k in s.params.keys() if k.endswith(f"bsdf.{name}"))
+            for name in ("kd", "ks", "exponent")}
+    s.render(spp=1)
+    images = []
+    with Kernels() as k:
+        for i in range(3):
+            s.params[keys["kd"]] = mi.Color3f(fresh_float() - 0.6)
+            s.params[keys["ks"]] = mi.Color3f(0.2 + 0.1 * i)
+            s.params[keys["exponent"]] = 10.0 + 7 * i + fresh_float()
+            s.params.update()
+            images.append(s.render(spp=1))
+    assert k.launches >= 3 and k.compiled == 0 and k.disk_hits == 0, k
+    assert not np.array_equal(images[0], images[2])
