@@ -110,7 +110,10 @@ def _define_class():
             mi.BSDF.__init__(self, props)
             self.kd = mi.Color3f(_spectrum(props, "kd", 0.6))
             self.ks = mi.Color3f(_spectrum(props, "ks", 0.4))
-            self.exponent = mi.Float(props.get("exponent", 30.0))
+            exponent = props.get("exponent", 30.0)
+            if not (isinstance(exponent, (int, float)) and 0 <= exponent < float("inf")):
+                raise ShadeEditError(f"shadeedit: exponent must be a number >= 0, got {exponent}")
+            self.exponent = mi.Float(exponent)
             self.normalization = props.get("normalization", "paper")
             if self.normalization not in NORMALIZATIONS:
                 raise ShadeEditError(
@@ -258,13 +261,16 @@ def __getattr__(name):
 
 
 def _spectrum(props: mi.Properties, name: str, default: float):
+    """A non-negative colour from a float or rgb property."""
     value = props.get(name, default)
-    if isinstance(value, (int, float)):
-        return mi.ScalarColor3f(value)
     try:
-        return mi.ScalarColor3f(value)
+        color = mi.ScalarColor3f(value)
     except TypeError:
         raise ShadeEditError(f"shadeedit: {name} must be a float or an rgb value") from None
+    values = np.array(color, dtype=np.float64)
+    if not (np.isfinite(values).all() and (values >= 0).all()):
+        raise ShadeEditError(f"shadeedit: {name} must be finite and >= 0, got {values.tolist()}")
+    return color
 
 
 def _normal_matrix(to_world) -> mi.ScalarMatrix3f:

@@ -67,7 +67,7 @@ def cmd_render(args) -> None:
 
     out = _check_output(args.output)
     params = dict(args.define or [])
-    session = Session(args.scene, variant=args.variant, **params)
+    session = Session(args.scene, variant=args.variant, shape=args.shape, **params)
     if args.edits:
         session.load_edits(args.edits)
     image = session.render(spp=args.spp, resolution=args.resolution, seed=args.seed, progress=True)
@@ -145,6 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="render a scene, optionally with an edit file")
     r.add_argument("scene", help="Mitsuba XML scene with a shadeedit material")
     r.add_argument("--edits", help="edit file (JSON, version 1)")
+    r.add_argument("--shape", help="id of the shape the edits apply to (default: the first"
+                                   " editable one)")
     r.add_argument("-o", "--output", default="render.png", help="PNG, JPEG or EXR path")
     r.add_argument("--spp", type=_positive, help="samples per pixel (default: the scene's)")
     r.add_argument("--resolution", type=_resolution, help="WxH (default: the scene's)")

@@ -76,6 +76,12 @@ def test_below_the_surface_is_black():
 def test_bad_parameters():
     with pytest.raises(Exception, match="unknown normalization"):
         _bsdf(normalization="physical")
+    with pytest.raises(Exception, match="exponent must be a number >= 0"):
+        _bsdf(exponent=-3.0)
+    with pytest.raises(Exception, match="kd must be finite and >= 0"):
+        _bsdf(kd=-0.5)
+    with pytest.raises(Exception, match="ks must be finite and >= 0"):
+        _bsdf(ks={"type": "rgb", "value": [0.1, float("nan"), 0.2]})
     with pytest.raises(Exception, match="unknown surface"):
         _bsdf(surface="torus")
 

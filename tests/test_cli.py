@@ -70,6 +70,26 @@ def test_doctor(capsys):
     assert major >= 16
 
 
+def test_progress_bar_for_long_renders(monkeypatch, capsys):
+    # Pretend every pass takes 0.3 s: the bar appears once the render is estimated over 1 s.
+    import mi_shadeedit.session as session_mod
+
+    clock = iter(range(10_000))
+    monkeypatch.setattr(session_mod.time, "perf_counter", lambda: 0.3 * next(clock))
+    s = se.Session(SPHERE_XML, width=16, height=16)
+    s.render(spp=8, progress=True)
+    assert "8/8" in capsys.readouterr().err
+    s.render(spp=1, progress=True)  # a single pass: no bar
+    assert capsys.readouterr().err == ""
+
+
+def test_shape_option_selects_the_edited_shape(tmp_path):
+    out = tmp_path / "o.exr"
+    assert main(["render", str(SPHERE_XML), "--shape", "sphere", "--edits",
+                 str(_edit_file(tmp_path)), "--spp", "1", "--resolution", "16x16",
+                 "-o", str(out)]) == 0
+
+
 def test_progress_render_averages_passes():
     s = se.Session(SPHERE_XML, width=32, height=32)
     a = s.render(spp=8, progress=True)
@@ -121,7 +141,10 @@ def test_bad_edit_files(tmp_path, capsys, case):
     (["render", str(NO_SHADEEDIT)], "no shape with a shadeedit material"),
     (["render", str(SPHERE_XML), "--edits", "missing.json"], "not found"),
     (["render", str(SPHERE_XML), "-D", "ks=banana"], "cannot load scene"),
+    (["render", str(SPHERE_XML), "-D", "n=-4"], "exponent must be a number >= 0"),
+    (["render", str(SPHERE_XML), "-D", "kd=-1"], "kd must be finite and >= 0"),
     (["render", str(SPHERE_XML), "--variant", "scalar_mono"], "variant"),
+    (["render", str(SPHERE_XML), "--shape", "teapot"], "no shape 'teapot'"),
     (["render", str(SPHERE_XML), "--variant", "nonsense"], "unknown Mitsuba variant"),
 ])
 def test_bad_scenes_and_options(tmp_path, capsys, argv, words):
