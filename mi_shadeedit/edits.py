@@ -129,6 +129,9 @@ class Drag:
         pts = np.array([self.source, self.target])
         dist = surface.distance(pts)
         for name, p, d in zip(("source", "target"), pts, dist, strict=True):
+            if math.isinf(d):
+                raise ShadeEditError(
+                    f"drag {name} {p.round(4).tolist()} has no nearest point on {surface!r}")
             if d > SURFACE_TOLERANCE * surface.size:
                 raise ShadeEditError(
                     f"drag {name} {p.round(4).tolist()} is {d:.3g} off the surface {surface!r}"
@@ -308,6 +311,11 @@ class Edits:
 
     def __len__(self) -> int:
         return len(self.drags)
+
+    @property
+    def default_kernel(self) -> str:
+        """The kernel of a new drag: the paper's ``inverse`` in paper mode, else ``wendland``."""
+        return "inverse" if self.mode == "paper" else "wendland"
 
     # ---------------------------------------------------------------- stack
     def push(self, drag: Drag) -> None:

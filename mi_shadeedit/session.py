@@ -125,8 +125,10 @@ class Session:
     def drag(self, source, target, **kernel_args) -> Drag:
         """Add a drag from ``source`` to ``target`` (object-space surface points).
 
-        ``kernel_args``: ``kernel`` ("wendland" or "inverse") and ``radius``.
+        ``kernel_args``: ``kernel`` ("wendland" or "inverse"; default: the edit mode's, see
+        :attr:`Edits.default_kernel`) and ``radius`` (default ``3 |A - B|``).
         """
+        kernel_args.setdefault("kernel", self.edits.default_kernel)
         drag = Drag(source, target, **kernel_args).on(self.surface)
         self.edits.push(drag)
         self.apply()

@@ -151,3 +151,11 @@ def test_default_surface_is_the_unit_sphere(mode):
     got = se.Edits(dr_, mode).lookup(pts, big)
     want = f(pts, [g.to_dict() for g in dr_], c=(1, 2, 3), r=2.0)
     np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_paper_mode_drags_default_to_the_papers_kernel():
+    s = se.Session(SPHERE_XML, width=16, height=16, mode="paper")
+    assert s.drag((0, -1, 0), tuple(_unit((0.2, -1, 0)))).kernel == "inverse"
+    t = se.Session(SPHERE_XML, width=16, height=16)
+    assert t.drag((0, -1, 0), tuple(_unit((0.2, -1, 0)))).kernel == "wendland"
+    assert t.drag((0, -1, 0), tuple(_unit((0.2, -1, 0))), kernel="inverse").kernel == "inverse"
