@@ -1,0 +1,40 @@
+"""The shipped scenes load, render finite images, and take the shipped edit file."""
+
+import numpy as np
+import pytest
+from conftest import ROOT, positions
+
+import mi_shadeedit as se
+
+SCENES = sorted((ROOT / "scenes").glob("*.xml"))
+
+
+def test_every_scene_is_tested():
+    assert {p.name for p in SCENES} == {"sphere.xml", "sphere_area.xml"}
+
+
+@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
+def test_scene_renders_and_takes_the_edit(path):
+    s = se.Session(path, width=48, height=48)
+    before = s.render(spp=4, seed=1)
+    s.load_edits(ROOT / "scenes" / "fig1_edits.json")
+    after = s.render(spp=4, seed=1)
+    assert np.isfinite(after).all() and after.max() > 0.2
+    assert np.abs(after - before).max() > 0.05
+
+
+def test_area_scene_casts_a_shadow_on_the_floor():
+    s = se.Session(ROOT / "scenes" / "sphere_area.xml", width=96, height=96, elevation=35)
+    image = s.render(spp=64, seed=0)[..., 0]
+    p, hit = positions(s)
+    floor = hit & (np.abs(p[..., 2] + 1) < 1e-3)
+    # Independent occlusion test: does the unit sphere block the segment from the floor point
+    # to the light's centre (-2, -2.5, 2.5)?
+    light = np.array([-2.0, -2.5, 2.5])
+    d = light - p
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    b = np.sum(p * d, -1)
+    blocked = (b * b - (np.sum(p * p, -1) - 1) > 0) & (b < 0)
+    shadow, lit = floor & blocked, floor & ~blocked
+    assert shadow.sum() > 30 and lit.sum() > 300
+    assert image[shadow].mean() < 0.5 * image[lit].mean()
