@@ -108,7 +108,11 @@ def cmd_demo(args) -> None:
     import numpy as np
 
     out = _check_output(args.output)
+    from .labels import label
+
     images = demo_images(spp=args.spp, size=args.size, variant=args.variant)
+    scale = max(1, args.size // 128)
+    images = [label(im, f"({c})", scale) for im, c in zip(images, "abcd", strict=True)]
     gap = np.ones((args.size, 4, 3), np.float32)
     row = [images[0]]
     for im in images[1:]:

@@ -214,3 +214,12 @@ def test_outputs_get_ordinary_permissions(tmp_path):
     os.umask(umask)
     for p in (out, edits):
         assert p.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_labels_stamp_glyphs():
+    from mi_shadeedit.labels import label
+
+    blank = np.zeros((40, 80, 3), np.float32)
+    out = label(blank, "(d)", scale=2)
+    assert out[:, :, 0].sum() > 20 and (out[20:] == 0).all()  # top left only
+    assert np.array_equal(blank, np.zeros_like(blank))  # the input is left alone
