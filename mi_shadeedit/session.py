@@ -194,6 +194,8 @@ class Session:
         if res == self.resolution and not azimuth and not elevation:
             return self.sensor
         if key not in self._sensors:
+            if len(self._sensors) >= 16:  # an orbiting editor makes a new one per frame
+                self._sensors.pop(next(iter(self._sensors)))
             sp = mi.traverse(self.sensor)
             m = np.array(self.sensor.world_transform().matrix, dtype=np.float64).reshape(4, 4)
             origin, up = m[:3, 3], m[:3, 1]

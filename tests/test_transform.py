@@ -29,3 +29,15 @@ def test_picking_returns_object_space_points():
     for px in [(30, 40), (50, 50), (70, 20)]:
         np.testing.assert_allclose(here.pick(*px), moved.pick(*px), atol=2e-4)
         assert abs(np.linalg.norm(moved.pick(*px)) - 1) < 1e-5
+
+
+def test_orbit_cameras_look_at_the_object_and_are_bounded():
+    s = se.Session(SPHERE_XML, width=32, height=32)
+    for az in range(0, 360, 15):
+        cam = s.camera(azimuth=az, elevation=10)
+        m = np.array(cam.world_transform().matrix).reshape(4, 4)
+        origin, forward = m[:3, 3], m[:3, 2]
+        np.testing.assert_allclose(np.linalg.norm(origin), 4.5, rtol=1e-5)  # same distance
+        np.testing.assert_allclose(forward, -origin / np.linalg.norm(origin), atol=1e-5)
+    assert len(s._sensors) <= 16
+    assert s.camera() is s.sensor
