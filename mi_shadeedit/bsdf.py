@@ -98,12 +98,22 @@ def _define_class():
 
         .. tabs::
 
+            .. code-tab:: xml
+
+                <bsdf type="shadeedit">
+                    <float name="kd" value="0.6"/>
+                    <float name="ks" value="0.4"/>
+                    <float name="exponent" value="30"/>
+                    <string name="normalization" value="paper"/>
+                </bsdf>
+
             .. code-tab:: python
 
-                import mi_shadeedit
-                mi_shadeedit.register()
                 'type': 'shadeedit',
                 'kd': 0.6, 'ks': 0.4, 'exponent': 30, 'normalization': 'paper'
+
+        Register the plugin first, in the variant you render with:
+        ``import mi_shadeedit; mi_shadeedit.register()``.
         """
 
         def __init__(self, props: mi.Properties):
