@@ -1,0 +1,1 @@
+"""The scenes shipped with mi_shadeedit (installed as the package data mi_shadeedit.scenes)."""
