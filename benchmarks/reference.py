@@ -57,6 +57,15 @@ def lookup_numpy(
     return out
 
 
+def _norm(v: np.ndarray, out: np.ndarray, tmp: np.ndarray) -> None:
+    """out = |v| for a (3, n) block, in place (tmp: scratch of n)."""
+    np.multiply(v[0], v[0], out=out)
+    for i in (1, 2):
+        np.multiply(v[i], v[i], out=tmp)
+        out += tmp
+    np.sqrt(out, out=out)
+
+
 def _block(p: np.ndarray, params, c: np.ndarray, sphere_radius: np.float32) -> None:
     """Apply all drags (newest first) to the ``(3, n)`` block ``p`` in place."""
     f = np.float32
@@ -67,12 +76,7 @@ def _block(p: np.ndarray, params, c: np.ndarray, sphere_radius: np.float32) -> N
     for b, move, r in params:
         # t = |P - B| / r
         np.subtract(p, b[:, None], out=d)
-        np.multiply(d[0], d[0], out=t)
-        np.multiply(d[1], d[1], out=tmp)
-        t += tmp
-        np.multiply(d[2], d[2], out=tmp)
-        t += tmp
-        np.sqrt(t, out=t)
+        _norm(d, t, tmp)
         t /= r
         # w = (1 - t)^4 (1 + 4 t) where t < 1, else 0
         np.subtract(f(1), t, out=s)
@@ -92,12 +96,7 @@ def _block(p: np.ndarray, params, c: np.ndarray, sphere_radius: np.float32) -> N
         d += p
         d -= c[:, None]
         # proj(Y) = c + R Y / |Y| (|Y| = 0 has no nearest point: P stays)
-        np.multiply(d[0], d[0], out=t)
-        np.multiply(d[1], d[1], out=tmp)
-        t += tmp
-        np.multiply(d[2], d[2], out=tmp)
-        t += tmp
-        np.sqrt(t, out=t)
+        _norm(d, t, tmp)
         np.greater(t, f(0), out=nonzero)
         moved &= nonzero
         np.divide(sphere_radius, t, out=t)
