@@ -36,6 +36,10 @@ def __getattr__(name):
         from .session import Session
 
         return Session
+    if name in ("load_file", "load_dict"):
+        from . import bsdf
+
+        return getattr(bsdf, name)
     raise AttributeError(name)
 
 
@@ -47,7 +51,9 @@ __all__ = [
     "Sphere",
     "Surface",
     "VertexMap",
+    "load_dict",
     "load_edits",
+    "load_file",
     "register",
     "set_variant",
 ]

@@ -113,7 +113,9 @@ def _define_class():
                 'kd': 0.6, 'ks': 0.4, 'exponent': 30, 'normalization': 'paper'
 
         Register the plugin first, in the variant you render with:
-        ``import mi_shadeedit; mi_shadeedit.register()``.
+        ``import mi_shadeedit; mi_shadeedit.register()``, and load scenes with
+        ``parallel=False`` (or ``mi_shadeedit.load_file``): Mitsuba's parallel loader runs a
+        Python plugin's constructor on a worker thread, which is not safe.
         """
 
         def __init__(self, props: mi.Properties):
@@ -309,3 +311,16 @@ def register() -> None:
     cls = bsdf_class()
     mi.register_bsdf("shadeedit", lambda props: cls(props))
     _registered.add(variant)
+
+
+# Mitsuba loads plugins on a thread pool by default. A Python plugin then runs its constructor
+# (Dr.Jit textures, kernel launches) on a worker thread while the loader works on others; that
+# crashed the interpreter on a CI machine (mitsuba3#457 is the same family). Load serially.
+def load_file(path: str, **params) -> mi.Scene:
+    """``mi.load_file`` for scenes using ``shadeedit``: serial loading, values as strings."""
+    return mi.load_file(str(path), parallel=False, **{k: str(v) for k, v in params.items()})
+
+
+def load_dict(description: dict) -> object:
+    """``mi.load_dict`` for descriptions using ``shadeedit``: serial loading."""
+    return mi.load_dict(description, parallel=False)

@@ -13,7 +13,7 @@ import mitsuba as mi
 import numpy as np
 
 from . import register
-from .bsdf import LOOKUP_ATTRIBUTE, bsdf_class, set_to_world
+from .bsdf import LOOKUP_ATTRIBUTE, bsdf_class, load_dict, load_file, set_to_world
 from .edits import Drag, Edits
 from .errors import ShadeEditError
 
@@ -67,7 +67,7 @@ class Session:
             raise ShadeEditError(f"scene file not found: {path}")
         self.scene_path = path
         try:
-            self.scene = mi.load_file(str(path), **{k: str(v) for k, v in scene_params.items()})
+            self.scene = load_file(path, **scene_params)
         except Exception as e:  # Mitsuba reports every load problem as RuntimeError
             raise ShadeEditError(f"cannot load scene {path}: {mitsuba_message(e)}") from None
         self.params = mi.traverse(self.scene)
@@ -201,7 +201,7 @@ class Session:
             origin, up = m[:3, 3], m[:3, 1]
             center = self.to_world[:3, 3]
             origin = _orbit(origin, center, up, math.radians(azimuth), math.radians(elevation))
-            self._sensors[key] = mi.load_dict({
+            self._sensors[key] = load_dict({
                 "type": "perspective",
                 "fov_axis": "x",
                 "fov": float(sp["x_fov"][0]),

@@ -5,11 +5,13 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
+from mi_shadeedit.bsdf import load_dict
+
 N = 200_000
 
 
 def _bsdf(**kw):
-    return mi.load_dict({"type": "shadeedit", "kd": 0.5, "ks": 0.5, "exponent": 20, **kw})
+    return load_dict({"type": "shadeedit", "kd": 0.5, "ks": 0.5, "exponent": 20, **kw})
 
 
 def _si(theta_i, n=N):

@@ -38,3 +38,28 @@ def test_area_scene_casts_a_shadow_on_the_floor():
     shadow, lit = floor & blocked, floor & ~blocked
     assert shadow.sum() > 30 and lit.sum() > 300
     assert image[shadow].mean() < 0.5 * image[lit].mean()
+
+
+def test_plugin_is_constructed_on_the_loading_thread():
+    # Mitsuba's parallel loader would run the Python constructor on a worker thread, which
+    # crashed the interpreter in CI; Session loads serially.
+    import threading
+
+    import mitsuba as mi
+
+    from mi_shadeedit.bsdf import bsdf_class
+
+    threads = []
+    cls = bsdf_class()
+
+    def spy(props):
+        threads.append(threading.get_ident())
+        return cls(props)
+
+    mi.register_bsdf("shadeedit", spy)
+    try:
+        for _ in range(4):  # the pool takes the constructor about every other load
+            se.Session(ROOT / "scenes" / "sphere.xml", width=16, height=16)
+    finally:
+        mi.register_bsdf("shadeedit", lambda props: cls(props))
+    assert threads == [threading.get_ident()] * 4

@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
+from mi_shadeedit.bsdf import load_dict
+
 MESH = str(ROOT / "scenes" / "meshes" / "uvsphere.ply")
 # A mesh without the lookup attribute (shaded with its own normal), from shared/meshes.
 SPOT = ROOT.parent / "shared" / "meshes" / "spot.obj"
@@ -41,7 +43,7 @@ def _scene(material, light, integrator, shape="mesh"):
                  "to_world": mi.ScalarTransform4f().rotate([1, 0, 0], 90).scale(1.2)},
     }[shape]
     obj["bsdf"] = material
-    return mi.load_dict({
+    return load_dict({
         "type": "scene",
         "integrator": integrator,
         "sensor": {
