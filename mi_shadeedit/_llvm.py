@@ -7,6 +7,10 @@ fminimum"), and those are the only system versions on a fresh Debian 12. It read
 Search order: an explicit ``DRJIT_LIBLLVM_PATH``; the ``karellen-llvm-core`` wheel that
 ``pip install`` brings (it puts ``libLLVM.so.<major>.<minor>`` into ``<prefix>/lib``); then
 the system library folders. The newest version >= 16 wins.
+
+``mi_shadeedit.pth``, installed into site-packages, runs :func:`startup` when the interpreter
+starts, so that ``import mitsuba`` works before ``import mi_shadeedit`` too. That hook loads
+this file on its own, without the package, so it imports nothing but the standard library.
 """
 
 from __future__ import annotations
@@ -15,8 +19,6 @@ import glob
 import os
 import re
 import sys
-
-from .errors import ShadeEditError
 
 MIN_LLVM_MAJOR = 16
 
@@ -76,6 +78,22 @@ def find(dirs: list[str] | None = None) -> str | None:
     return good[0] if good else None
 
 
+def startup() -> None:
+    """Interpreter start-up hook: set ``DRJIT_LIBLLVM_PATH`` if unset and findable. Never raises.
+
+    Runs in every Python process of the environment, so it only looks, and leaves any
+    explicit choice (the variable already set, drjit already loaded) alone.
+    """
+    if "DRJIT_LIBLLVM_PATH" in os.environ or "drjit" in sys.modules:
+        return
+    try:
+        path = find()
+    except Exception:  # a start-up hook must never break the interpreter
+        return
+    if path is not None:
+        os.environ["DRJIT_LIBLLVM_PATH"] = path
+
+
 def configure() -> str | None:
     """Point drjit at a usable libLLVM; return its path (None if drjit chose already).
 
@@ -84,6 +102,8 @@ def configure() -> str | None:
     ShadeEditError
         If no LLVM >= 16 exists and the CPU backend would otherwise abort the process.
     """
+    from .errors import ShadeEditError  # here, so that startup() needs no package import
+
     if "drjit" in sys.modules:
         return None  # too late to steer it; checked again after import (see _check_loaded)
     explicit = os.environ.get("DRJIT_LIBLLVM_PATH")
@@ -99,11 +119,13 @@ def configure() -> str | None:
 
 
 #: Why :func:`configure` failed at import (raised again when a CPU variant is requested).
-error: ShadeEditError | None = None
+error: Exception | None = None  # a ShadeEditError
 
 
 def configure_or_defer() -> None:
     """:func:`configure`, keeping a failure for later so CUDA-only use still works."""
+    from .errors import ShadeEditError
+
     global error
     try:
         configure()

@@ -52,6 +52,7 @@ def check_llvm() -> tuple[int, int, int]:
     if version[0] < _llvm.MIN_LLVM_MAJOR:
         raise ShadeEditError(
             f"Dr.Jit loaded LLVM {'.'.join(map(str, version))}, which aborts the process; "
-            "import mi_shadeedit before drjit/mitsuba, or " + _llvm._FIX  # noqa: SLF001
+            "import mi_shadeedit before drjit/mitsuba (`pip install .` adds a start-up hook"
+            " that does it; editable installs lack it), or " + _llvm._FIX  # noqa: SLF001
         )
     return version

@@ -1,8 +1,11 @@
 """Finding a libLLVM that drjit can use, and a one-line error when there is none."""
 
 import os
+import shutil
 import subprocess
 import sys
+
+from conftest import ROOT
 
 from mi_shadeedit import _llvm
 
@@ -56,3 +59,53 @@ def test_bad_explicit_path_is_reported(tmp_path):
     r = _doctor({"DRJIT_LIBLLVM_PATH": str(tmp_path / "nope.so")})
     assert r.returncode == 2
     assert "DRJIT_LIBLLVM_PATH" in r.stderr.strip().splitlines()[-1]
+
+
+HOOK_CHILD = """
+import os, site, sys
+sys.path[:0] = {path!r}
+sys.prefix = sys.exec_prefix = {prefix!r}  # what site.venv() would have set
+before = os.environ.get("DRJIT_LIBLLVM_PATH")
+site.addsitedir({hook_dir!r})  # processes mi_shadeedit.pth, as site-packages does at start-up
+after = os.environ.get("DRJIT_LIBLLVM_PATH")
+import mitsuba as mi  # before mi_shadeedit: what the hook is for
+mi.set_variant("llvm_ad_rgb")
+import mi_shadeedit as se
+image = se.Session({scene!r}, width=8, height=8).render(spp=1)
+print(repr(before), repr(after), float(image.max()), bool((image == image).all()))
+"""
+
+
+def test_startup_hook_lets_mitsuba_be_imported_first(tmp_path):
+    # The wheel installs mi_shadeedit/mi_shadeedit.pth into site-packages. Run its line in a
+    # child started without site (-S), so that no installed copy has run before it.
+    shutil.copy(ROOT / "mi_shadeedit" / "mi_shadeedit.pth", tmp_path)
+    code = HOOK_CHILD.format(path=[str(ROOT), *sys.path], prefix=sys.prefix,
+                             hook_dir=str(tmp_path),
+                             scene=str(ROOT / "scenes" / "sphere.xml"))
+    env = {k: v for k, v in os.environ.items() if k != "DRJIT_LIBLLVM_PATH"}
+    r = subprocess.run([sys.executable, "-S", "-c", code], env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    before, after, peak, finite = r.stdout.split()
+    assert before == "None" and after == repr(_llvm.find())
+    assert float(peak) > 0.2 and finite == "True"
+
+
+def test_startup_hook_sets_the_path_only_when_free_to(monkeypatch):
+    monkeypatch.delenv("DRJIT_LIBLLVM_PATH", raising=False)
+    monkeypatch.delitem(sys.modules, "drjit")  # as at interpreter start
+    monkeypatch.setattr(_llvm, "find", lambda: "/opt/llvm/libLLVM.so.19.1")
+    _llvm.startup()
+    assert os.environ["DRJIT_LIBLLVM_PATH"] == "/opt/llvm/libLLVM.so.19.1"
+    monkeypatch.setattr(_llvm, "find", lambda: "/elsewhere/libLLVM.so.18.1")
+    _llvm.startup()  # an explicit (here: earlier) choice stays
+    assert os.environ["DRJIT_LIBLLVM_PATH"] == "/opt/llvm/libLLVM.so.19.1"
+
+
+def test_startup_hook_never_raises(monkeypatch):
+    monkeypatch.delenv("DRJIT_LIBLLVM_PATH", raising=False)
+    monkeypatch.delitem(sys.modules, "drjit")
+    monkeypatch.setattr(_llvm, "find", lambda: 1 / 0)
+    _llvm.startup()  # must swallow the error: it runs in every interpreter of the environment
+    assert "DRJIT_LIBLLVM_PATH" not in os.environ
