@@ -14,6 +14,7 @@ The variants are prototypes for proposed core changes; they monkeypatch nothing 
 
 from __future__ import annotations
 
+import math
 import sys
 import tempfile
 from collections.abc import Callable
@@ -107,8 +108,8 @@ def _lookup_without_skipping(edits: Edits, x: mi.Point3f, surface) -> mi.Point3f
 
     def body(k, p):
         k = k - 1
-        b, r, kid = edits_mod._gather_reach(buf, k)  # noqa: SLF001
-        a = edits_mod._gather_source(buf, k)  # noqa: SLF001
+        b, _ = edits_mod._gather_target(buf, k)  # noqa: SLF001
+        a, r, kid = edits_mod._gather_source(buf, k)  # noqa: SLF001
         return k, edits_mod.warp(p, a, b, r, kid, surface)
 
     _, p = dr.while_loop(state=(mi.UInt32(count), mi.Point3f(x)), cond=lambda k, p: k > 0,
@@ -125,8 +126,11 @@ def _lookup_unrolled(edits: Edits, x: mi.Point3f, surface) -> mi.Point3f:
     for g in reversed(edits.drags):
         a = dr.opaque(mi.Point3f, g.source)
         b, r = dr.opaque(mi.Point3f, g.target), dr.opaque(mi.Float, g.radius)
+        reach2 = dr.opaque(mi.Float, g.radius**2 * (1 + 1e-5) if g.kernel == "wendland"
+                           else math.inf)
         kid = dr.opaque(mi.UInt32, edits_mod.KERNELS.index(g.kernel))
-        p = edits_mod._warp_where_supported(p, lambda a=a: a, b, r, kid, surface)  # noqa: SLF001
+        p = edits_mod._warp_where_supported(  # noqa: SLF001
+            p, b, reach2, lambda a=a, r=r, kid=kid: (a, r, kid), surface)
     return p
 
 

@@ -167,14 +167,18 @@ class Drag:
 def pack(drags: list[Drag]) -> np.ndarray:
     """Drags as the flat float32 buffer the loop kernels gather from.
 
-    Per drag: B, signed radius, A, padding. The radius is negated for the ``inverse`` kernel,
-    so that deciding whether a drag reaches a point needs 4 gathers, not 8.
+    Per drag: B and its *reach* (first), then A and the signed radius. The reach is the
+    squared radius, a few ulps generous, for ``wendland`` and +inf for ``inverse`` (whose
+    support is everywhere), so deciding whether a drag reaches a point takes 4 gathers and
+    one comparison. The radius is negated for the ``inverse`` kernel.
     """
     out = np.zeros((len(drags), _STRIDE), dtype=np.float32)
     for i, g in enumerate(drags):
+        wendland = g.kernel == "wendland"
         out[i, 0:3] = g.target
-        out[i, 3] = g.radius if g.kernel == "wendland" else -g.radius
+        out[i, 3] = np.float32(g.radius) ** 2 * np.float32(1 + 1e-5) if wendland else np.inf
         out[i, 4:7] = g.source
+        out[i, 7] = g.radius if wendland else -g.radius
     return out.ravel()
 
 
@@ -182,14 +186,17 @@ def _gather(buf: mi.Float, k: mi.UInt32, offset: int, n: int):
     return [dr.gather(mi.Float, buf, k * _STRIDE + offset + i) for i in range(n)]
 
 
-def _gather_reach(buf: mi.Float, k: mi.UInt32):
-    """B, radius and kernel id of drag ``k``."""
-    bx, by, bz, signed_r = _gather(buf, k, 0, 4)
-    return mi.Point3f(bx, by, bz), dr.abs(signed_r), mi.UInt32(dr.select(signed_r < 0, 1, 0))
+def _gather_target(buf: mi.Float, k: mi.UInt32):
+    """B and the reach (squared radius, or +inf) of drag ``k``."""
+    bx, by, bz, reach2 = _gather(buf, k, 0, 4)
+    return mi.Point3f(bx, by, bz), reach2
 
 
-def _gather_source(buf: mi.Float, k: mi.UInt32) -> mi.Point3f:
-    return mi.Point3f(*_gather(buf, k, 4, 3))
+def _gather_source(buf: mi.Float, k: mi.UInt32):
+    """A, radius and kernel id of drag ``k``."""
+    ax, ay, az, signed_r = _gather(buf, k, 4, 4)
+    kernel_id = mi.UInt32(dr.select(signed_r < 0, 1, 0))
+    return mi.Point3f(ax, ay, az), dr.abs(signed_r), kernel_id
 
 
 def warp(x: mi.Point3f, a, b, radius, kernel_id, surface: Surface) -> mi.Point3f:
@@ -203,45 +210,48 @@ def warp(x: mi.Point3f, a, b, radius, kernel_id, surface: Surface) -> mi.Point3f
     return dr.select(dr.any(step != 0), surface.project(x + step, x), x)
 
 
-def _in_support(x, b, radius, kernel_id) -> mi.Bool:
-    """Where the drag's kernel may be non-zero: a cheap test, a few ulps generous.
+def _in_support(x, b, reach2) -> mi.Bool:
+    """Where the drag's kernel may be non-zero: one comparison against the packed reach.
 
     Most vertex-drag pairs lie outside a wendland kernel's radius; branching on this lets whole
     SIMD packets skip the kernel and the projection. Points that pass but lie outside get
     w = 0 from :func:`warp`, so results are bit for bit those without the branch.
     """
-    return (kernel_id != 0) | (dr.squared_norm(x - b) < radius * radius * (1 + 1e-5))
+    return dr.squared_norm(x - b) < reach2
 
 
-def _warp_where_supported(p, a, b, radius, kernel_id, surface):
+def _warp_where_supported(p, b, reach2, source, surface):
     """:func:`warp`, skipped by packets of points the drag cannot reach.
 
-    ``a`` returns A: the loop gathers it only where the drag reaches.
+    ``source()`` returns (A, radius, kernel id): the loop gathers them only where the drag
+    reaches.
     """
 
-    def moved(p, b, r, k):
-        return warp(p, a(), b, r, k, surface)
+    def moved(p, b):
+        a, r, kernel_id = source()
+        return warp(p, a, b, r, kernel_id, surface)
 
     return dr.if_stmt(
-        args=(p, b, radius, kernel_id),
-        cond=_in_support(p, b, radius, kernel_id),
+        args=(p, b),
+        cond=_in_support(p, b, reach2),
         true_fn=moved,
-        false_fn=lambda p, b, r, k: mi.Point3f(p),
+        false_fn=lambda p, b: mi.Point3f(p),
         label="shadeedit_warp",
     )
 
 
-def _move_where_supported(x, s, a, b, radius, kernel_id):
+def _move_where_supported(x, s, b, reach2, source):
     """s + w(|X - B|) (A - B): one term of the sum in equation (1), skipped like the warp."""
 
-    def moved(x, s, b, r, k):
-        return mi.Vector3f(s + _kernel(k, dr.norm(x - b), r) * (a() - b))
+    def moved(x, s, b):
+        a, r, kernel_id = source()
+        return mi.Vector3f(s + _kernel(kernel_id, dr.norm(x - b), r) * (a - b))
 
     return dr.if_stmt(
-        args=(x, s, b, radius, kernel_id),
-        cond=_in_support(x, b, radius, kernel_id),
+        args=(x, s, b),
+        cond=_in_support(x, b, reach2),
         true_fn=moved,
-        false_fn=lambda x, s, b, r, k: mi.Vector3f(s),
+        false_fn=lambda x, s, b: mi.Vector3f(s),
         label="shadeedit_move",
     )
 
@@ -258,8 +268,8 @@ def lookup_sequential(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: S
 
     def body(k, p):
         k = k - 1
-        b, r, kid = _gather_reach(buf, k)
-        return k, _warp_where_supported(p, lambda: _gather_source(buf, k), b, r, kid, surface)
+        b, reach2 = _gather_target(buf, k)
+        return k, _warp_where_supported(p, b, reach2, lambda: _gather_source(buf, k), surface)
 
     _, p = dr.while_loop(
         state=(mi.UInt32(count), mi.Point3f(x)),
@@ -275,8 +285,8 @@ def lookup_paper(x: mi.Point3f, buf: mi.Float, count: mi.UInt32, surface: Surfac
     r"""Equation (1) literally: :math:`L(X) = \mathrm{proj}(X + \sum_k w_k(X) D_k)`."""
 
     def body(k, s):
-        b, r, kid = _gather_reach(buf, k)
-        return k + 1, _move_where_supported(x, s, lambda: _gather_source(buf, k), b, r, kid)
+        b, reach2 = _gather_target(buf, k)
+        return k + 1, _move_where_supported(x, s, b, reach2, lambda: _gather_source(buf, k))
 
     _, s = dr.while_loop(
         state=(mi.UInt32(0), mi.Vector3f(0)),
