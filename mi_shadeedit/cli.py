@@ -35,6 +35,16 @@ def _define(text: str) -> tuple[str, str]:
     return key, value
 
 
+def _background(text: str):
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected GREY or R,G,B, got {text!r}") from None
+    if len(values) not in (1, 3) or not all(0 <= v < float("inf") for v in values):
+        raise argparse.ArgumentTypeError(f"expected GREY or R,G,B (finite, >= 0), got {text!r}")
+    return values[0] if len(values) == 1 else values
+
+
 def _positive(text: str) -> int:
     try:
         n = int(text)
@@ -70,7 +80,8 @@ def cmd_render(args) -> None:
     session = Session(args.scene, variant=args.variant, shape=args.shape, **params)
     if args.edits:
         session.load_edits(args.edits)
-    image = session.render(spp=args.spp, resolution=args.resolution, seed=args.seed, progress=True)
+    image = session.render(spp=args.spp, resolution=args.resolution, seed=args.seed,
+                           progress=True, background=args.background)
     write_image(out, image)
     print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}, {len(session.edits)} edits)")
 
@@ -86,21 +97,25 @@ def demo_scene() -> Path:
     return path
 
 
+#: Linear grey behind the demo's sphere, so that its unlit side shows against it.
+DEMO_BACKGROUND = 0.03
+
+
 def demo_images(spp: int = 16, size: int = 256, variant: str | None = None):
     """The paper's Fig. 4: (a) unedited, (b) edited, (c) and (d) the edit from other views."""
     from .session import Session
 
     scene = demo_scene()
     session = Session(scene, variant=variant)
-    res = (size, size)
-    images = [session.render(spp=spp, resolution=res)]
+    res, back = (size, size), DEMO_BACKGROUND
+    images = [session.render(spp=spp, resolution=res, background=back)]
     # Grab the lower-right edge of the highlight and pull it outward: the round highlight
     # stretches into an ellipse and the diffuse falloff around it shifts.
     session.load_edits(scene.parent / "fig1_edits.json")
-    images.append(session.render(spp=spp, resolution=res))
+    images.append(session.render(spp=spp, resolution=res, background=back))
     for azimuth, elevation in ((20, 20), (45, -10)):
-        cam = session.camera(res, azimuth=azimuth, elevation=elevation)
-        images.append(session.render(spp=spp, sensor=cam))
+        cam = session.camera(res, azimuth=azimuth, elevation=elevation, alpha=True)
+        images.append(session.render(spp=spp, sensor=cam, background=back))
     return images
 
 
@@ -155,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--spp", type=_positive, help="samples per pixel (default: the scene's)")
     r.add_argument("--resolution", type=_resolution, help="WxH (default: the scene's)")
     r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--background", type=_background, metavar="GREY|R,G,B",
+                   help="linear colour where no object is hit (default: the scene's, black)")
     r.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb)")
     r.add_argument("-D", dest="define", action="append", type=_define, metavar="KEY=VALUE",
                    help="set a scene <default> parameter, like mitsuba -D")

@@ -182,16 +182,23 @@ class Session:
         """The scene film's (width, height)."""
         return tuple(int(x) for x in self.sensor.film().crop_size())
 
-    def camera(self, resolution=None, azimuth: float = 0.0, elevation: float = 0.0) -> mi.Sensor:
+    def camera(
+        self,
+        resolution=None,
+        azimuth: float = 0.0,
+        elevation: float = 0.0,
+        alpha: bool = False,
+    ) -> mi.Sensor:
         """A perspective sensor like the scene's, at ``resolution``, orbited about the object.
 
-        ``azimuth`` turns about the camera's up axis, ``elevation`` raises it (degrees).
+        ``azimuth`` turns about the camera's up axis, ``elevation`` raises it (degrees). With
+        ``alpha``, its film also records coverage (RGBA).
         """
         res = tuple(int(x) for x in (resolution or self.resolution))
         if len(res) != 2 or min(res) < 1:
             raise ShadeEditError(f"resolution must be two positive integers, got {resolution}")
-        key = (res, float(azimuth), float(elevation))
-        if res == self.resolution and not azimuth and not elevation:
+        key = (res, float(azimuth), float(elevation), bool(alpha))
+        if res == self.resolution and not azimuth and not elevation and not alpha:
             return self.sensor
         if key not in self._sensors:
             if len(self._sensors) >= 16:  # an orbiting editor makes a new one per frame
@@ -212,7 +219,7 @@ class Session:
                     "type": "hdrfilm",
                     "width": res[0],
                     "height": res[1],
-                    "pixel_format": "rgb",
+                    "pixel_format": "rgba" if alpha else "rgb",
                     "rfilter": {"type": "box"},
                 },
                 "sampler": {"type": "independent"},
@@ -256,13 +263,20 @@ class Session:
         seed: int = 0,
         sensor: mi.Sensor | None = None,
         progress: bool = False,
+        background=None,
     ) -> np.ndarray:
         """Render the current edits; returns an ``(H, W, 3)`` float32 array.
 
         With ``progress``, renders in passes (different seeds) and shows a tqdm bar once the
-        render is estimated to take over a second.
+        render is estimated to take over a second. ``background`` (a grey level or an RGB
+        triple, linear) fills what no ray hits, blended by coverage at the silhouette; the
+        light in the scene is unchanged (an unlit side shows as a dark disc on it).
         """
-        sensor = sensor or self.camera(resolution)
+        back = None if background is None else _background(background)
+        if sensor is None:
+            sensor = self.camera(resolution, alpha=back is not None)
+        elif back is not None and not sensor.film().base_channels_count() == 4:
+            raise ShadeEditError("background needs a sensor with an RGBA film (camera(alpha=True))")
         spp = int(spp or sensor.sampler().sample_count())
         if spp < 1:
             raise ShadeEditError(f"spp must be at least 1, got {spp}")
@@ -272,6 +286,9 @@ class Session:
             image = self._render_passes(sensor, spp, seed)
         if not np.isfinite(image).all():
             raise ShadeEditError("the render produced NaN or Inf values; nothing was written")
+        if back is not None:
+            # RGB misses contribute nothing (premultiplied); alpha is the covered fraction.
+            image = image[..., :3] + (1 - image[..., 3:4]) * back
         return image.astype(np.float32)
 
     def _render_passes(self, sensor, spp: int, seed: int) -> np.ndarray:
@@ -291,6 +308,17 @@ class Session:
         if bar is not None:
             bar.close()
         return total / spp
+
+
+def _background(value) -> np.ndarray:
+    """A background colour: a finite, non-negative grey level or RGB triple."""
+    try:
+        rgb = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)).astype(np.float32)
+    except (TypeError, ValueError):
+        raise ShadeEditError(f"background must be a number or 3 numbers, got {value!r}") from None
+    if not (np.isfinite(rgb).all() and (rgb >= 0).all()):
+        raise ShadeEditError(f"background must be finite and >= 0, got {rgb.tolist()}")
+    return rgb
 
 
 def _fit_affine(rest: np.ndarray, world: np.ndarray, name: str) -> np.ndarray:

@@ -223,3 +223,17 @@ def test_labels_stamp_glyphs():
     out = label(blank, "(d)", scale=2)
     assert out[:, :, 0].sum() > 20 and (out[20:] == 0).all()  # top left only
     assert np.array_equal(blank, np.zeros_like(blank))  # the input is left alone
+
+
+def test_render_background(tmp_path, capsys):
+    out = tmp_path / "grey.exr"
+    args = ["render", str(SPHERE_XML), "--spp", "1", "--resolution", "24x24"]
+    assert main([*args, "--background", "0.25", "-o", str(out)]) == 0
+    corner = np.array(mi.Bitmap(str(out)))[0, 0]
+    np.testing.assert_allclose(corner, [0.25] * 3, atol=1e-6)
+    for bad in ("-1", "nan", "1,2", "grey"):
+        with pytest.raises(SystemExit) as e:
+            main([*args, "--background", bad, "-o", str(tmp_path / "bad.exr")])
+        assert e.value.code == 2
+        assert "--background" in capsys.readouterr().err
+    assert not (tmp_path / "bad.exr").exists()

@@ -63,3 +63,28 @@ def test_plugin_is_constructed_on_the_loading_thread():
     finally:
         mi.register_bsdf("shadeedit", lambda props: cls(props))
     assert threads == [threading.get_ident()] * 4
+
+
+def test_background_fills_only_what_no_ray_hits():
+    s = se.Session(ROOT / "scenes" / "sphere.xml", width=48, height=48)
+    plain = s.render(spp=4, seed=3)
+    grey = s.render(spp=4, seed=3, background=(0.2, 0.3, 0.4))
+    _, hit = positions(s)  # pixel-centre hits, from an independent integrator
+    shifted = [np.roll(hit, d, axis) for d in (1, -1) for axis in (0, 1)]
+    inner = np.logical_and.reduce([hit, *shifted])  # hit pixels whose neighbours are hit too
+    outer = ~np.logical_or.reduce([hit, *shifted])
+    assert inner.sum() > 300 and outer.sum() > 300
+    # Shading untouched (the RGBA film's own develop kernel rounds differently: 1 ulp).
+    np.testing.assert_allclose(grey[inner], plain[inner], rtol=1e-6, atol=0)
+    np.testing.assert_allclose(grey[outer], np.broadcast_to([0.2, 0.3, 0.4], grey[outer].shape),
+                               atol=1e-7)
+    assert (plain[outer] == 0).all()
+    edge = hit ^ inner
+    assert (grey[edge] >= plain[edge] - 1e-7).all()  # blended by coverage, never darker
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), "grey", (1, 2)])
+def test_background_must_be_a_colour(bad):
+    s = se.Session(ROOT / "scenes" / "sphere.xml", width=8, height=8)
+    with pytest.raises(se.ShadeEditError, match="background"):
+        s.render(spp=1, background=bad)
