@@ -36,6 +36,10 @@ def __getattr__(name):
         from .session import Session
 
         return Session
+    if name == "Editor":  # the Jupyter editor: needs the `editor` extra (jupyter_rfb)
+        from .widget import Editor
+
+        return Editor
     if name in ("load_file", "load_dict"):
         from . import bsdf
 

@@ -341,6 +341,10 @@ class Edits:
         self._redo.append(g)
         return g
 
+    def discard(self) -> Drag | None:
+        """Remove the newest drag for good (not kept for redo): a drag still being made."""
+        return self.drags.pop() if self.drags else None
+
     def redo(self) -> Drag | None:
         """Re-apply the last undone drag; returns it (None if there was none)."""
         if not self._redo:

@@ -134,16 +134,16 @@ class Session:
         self.apply()
         return drag
 
-    def drag_pixels(self, start, end, resolution=None, **kernel_args) -> Drag:
+    def drag_pixels(self, start, end, resolution=None, sensor=None, **kernel_args) -> Drag:
         """Drag from pixel ``start`` to pixel ``end`` ((x, y), x right, y down).
 
         The start must lie on the edited object; an end off the object drags to the object
-        point nearest its ray.
+        point nearest its ray. Pixels are the scene camera's at ``resolution``, or ``sensor``'s.
         """
-        a = self.pick(*start, resolution=resolution)
+        a = self.pick(*start, resolution=resolution, sensor=sensor)
         if a is None:
             raise ShadeEditError(f"pixel {tuple(start)} is not on the edited object")
-        b = self.pick(*end, resolution=resolution, nearest=True)
+        b = self.pick(*end, resolution=resolution, nearest=True, sensor=sensor)
         return self.drag(a, b, **kernel_args)
 
     def undo(self) -> Drag | None:
@@ -226,10 +226,18 @@ class Session:
             })
         return self._sensors[key]
 
-    def pick(self, x: float, y: float, resolution=None, nearest: bool = False):
+    def pick(
+        self,
+        x: float,
+        y: float,
+        resolution=None,
+        nearest: bool = False,
+        sensor: mi.Sensor | None = None,
+    ):
         """Object-space surface point under pixel (x, y), or None if the ray misses the object.
 
-        With ``nearest``, a miss gives the object point nearest the ray instead.
+        With ``nearest``, a miss gives the object point nearest the ray instead. The pixel is
+        one of ``sensor`` (default: the scene's camera at ``resolution``).
         """
         try:
             x, y = float(x), float(y)
@@ -237,7 +245,7 @@ class Session:
             raise ShadeEditError(f"pixel coordinates must be numbers, got ({x!r}, {y!r})") from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ShadeEditError(f"pixel coordinates must be finite, got ({x}, {y})")
-        sensor = self.camera(resolution)
+        sensor = sensor or self.camera(resolution)
         w, h = (int(v) for v in sensor.film().crop_size())
         # Opaque: a literal pixel position would compile new kernels for every pick.
         position = dr.opaque(mi.Point2f, ((x + 0.5) / w, (y + 0.5) / h))
@@ -272,7 +280,7 @@ class Session:
         triple, linear) fills what no ray hits, blended by coverage at the silhouette; the
         light in the scene is unchanged (an unlit side shows as a dark disc on it).
         """
-        back = None if background is None else _background(background)
+        back = None if background is None else check_background(background)
         if sensor is None:
             sensor = self.camera(resolution, alpha=back is not None)
         elif back is not None and not sensor.film().base_channels_count() == 4:
@@ -310,7 +318,7 @@ class Session:
         return total / spp
 
 
-def _background(value) -> np.ndarray:
+def check_background(value) -> np.ndarray:
     """A background colour: a finite, non-negative grey level or RGB triple."""
     try:
         rgb = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)).astype(np.float32)
