@@ -283,7 +283,7 @@ class Session:
         back = None if background is None else check_background(background)
         if sensor is None:
             sensor = self.camera(resolution, alpha=back is not None)
-        elif back is not None and not sensor.film().base_channels_count() == 4:
+        elif back is not None and sensor.film().base_channels_count() != 4:
             raise ShadeEditError("background needs a sensor with an RGBA film (camera(alpha=True))")
         spp = int(spp or sensor.sampler().sample_count())
         if spp < 1:
@@ -297,7 +297,7 @@ class Session:
         if back is not None:
             # RGB misses contribute nothing (premultiplied); alpha is the covered fraction.
             image = image[..., :3] + (1 - image[..., 3:4]) * back
-        return image.astype(np.float32)
+        return image[..., :3].astype(np.float32)  # an RGBA sensor without a background
 
     def _render_passes(self, sensor, spp: int, seed: int) -> np.ndarray:
         passes = min(spp, 16)

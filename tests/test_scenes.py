@@ -83,6 +83,15 @@ def test_background_fills_only_what_no_ray_hits():
     assert (grey[edge] >= plain[edge] - 1e-7).all()  # blended by coverage, never darker
 
 
+def test_background_needs_an_rgba_sensor_and_rgba_sensors_still_give_rgb():
+    s = se.Session(ROOT / "scenes" / "sphere.xml", width=16, height=16)
+    with pytest.raises(se.ShadeEditError, match="RGBA"):
+        s.render(spp=1, sensor=s.camera(azimuth=10), background=0.5)
+    rgba = s.camera(azimuth=10, alpha=True)
+    np.testing.assert_allclose(s.render(spp=1, sensor=rgba), s.render(spp=1, sensor=s.camera(
+        azimuth=10)), rtol=1e-6, atol=1e-7)
+
+
 @pytest.mark.parametrize("bad", [-0.1, float("nan"), "grey", (1, 2)])
 def test_background_must_be_a_colour(bad):
     s = se.Session(ROOT / "scenes" / "sphere.xml", width=8, height=8)
