@@ -200,6 +200,9 @@ class Editor(RemoteFrameBuffer):
                 self._key(event)
         except ShadeEditError as e:
             self._gesture = None
+            self._provisional = False  # what the stack holds now stays, and is what is shown
+            self.session.apply()
+            self.request_draw()
             self.message = str(e)
             self.print(f"shadeedit: {e}")
 

@@ -129,11 +129,20 @@ def test_stray_and_failing_events_never_raise(monkeypatch):
     def broken(*args, **kwargs):
         raise se.ShadeEditError("no surface here")
 
-    monkeypatch.setattr(e.session, "pick", broken)
     printed = []
     monkeypatch.setattr(e, "print", lambda *a, **k: printed.append(a))
+    # A drag in progress whose next step fails: the image shows the stack as it is.
     e.handle_event(_event("pointer_down", 40.5, 40.5))
+    e.handle_event(_event("pointer_move", 50.5, 45.5))
+    monkeypatch.setattr(e.session, "drag", broken)
+    e.handle_event(_event("pointer_move", 55.5, 50.5))
     assert e.message == "no surface here" and printed and not e.interacting
+    shown = np.array(e.session.params[e.session._key]).reshape(-1, 3)
+    np.testing.assert_array_equal(shown, e.session.edits.lookup(e.session.rest) if
+                                  e.session.edits.drags else e.session.rest)
+    monkeypatch.setattr(e.session, "pick", broken)
+    e.handle_event(_event("pointer_down", 40.5, 40.5))
+    assert not e.interacting
 
 
 @pytest.mark.parametrize("kw, match", [({"size": (4, 4)}, "size"), ({"size": 5}, "size"),
