@@ -115,8 +115,10 @@ class Editor(RemoteFrameBuffer):
                             if v is not None}
         self.background = background
         self.azimuth = self.elevation = 0.0
-        #: Logical size of the widget (updated by the browser's resize events).
+        #: Logical size of the widget and the screen's pixels per logical pixel (updated by the
+        #: browser's resize events): frames at rest have the screen's resolution.
         self.size = (float(w), float(h))
+        self.pixel_ratio = 1.0
         self._gesture: str | None = None  # "drag" or "orbit" while a button is down
         self._source = None  # object-space point under the pointer when a drag began
         self._provisional = False  # the newest drag is the one the pointer is making
@@ -130,8 +132,10 @@ class Editor(RemoteFrameBuffer):
         return self._gesture is not None
 
     def frame_resolution(self, interacting: bool | None = None) -> tuple[int, int]:
-        """Render resolution of a frame: the widget's size, scaled down while interacting."""
-        scale = self.drag_scale if (self.interacting if interacting is None else interacting) else 1
+        """Render resolution of a frame: the widget's size in screen pixels at rest, and
+        ``drag_scale`` of its logical size while interacting."""
+        fast = self.interacting if interacting is None else interacting
+        scale = self.drag_scale if fast else self.pixel_ratio
         return tuple(max(8, round(v * scale)) for v in self.size)
 
     def camera(self, interacting: bool | None = None):
@@ -188,6 +192,8 @@ class Editor(RemoteFrameBuffer):
         try:
             if kind == "resize":
                 self.size = (max(float(event["width"]), 8.0), max(float(event["height"]), 8.0))
+                ratio = float(event.get("pixel_ratio", event.get("ratio", 1.0)))
+                self.pixel_ratio = min(max(ratio, 1.0), 4.0)
             elif kind == "pointer_down":
                 self._pointer_down(event)
             elif kind == "pointer_move" and self._gesture:

@@ -118,6 +118,22 @@ def test_the_browser_size_sets_the_frame_size():
     assert len(e.session.edits) == 1
 
 
+def test_frames_at_rest_have_the_screen_resolution():
+    e = _editor()
+    e.handle_event({"event_type": "resize", "width": 96, "height": 96, "pixel_ratio": 2})
+    assert e.get_frame().shape == (192, 192, 3)
+    e.handle_event(_event("pointer_down", 40.5, 40.5))
+    e.handle_event(_event("pointer_move", 55.5, 50.5))
+    assert e.get_frame().shape == (48, 48, 3)  # dragging: half the logical size
+    e.handle_event(_event("pointer_up", 55.5, 50.5))
+    twin = _twin()  # the same rays as at 96x96: positions are logical
+    twin.drag_pixels((40, 40), (55, 50))
+    np.testing.assert_allclose(np.array(e.session.edits.drags[0].source),
+                               np.array(twin.edits.drags[0].source), atol=1e-6)
+    np.testing.assert_allclose(np.array(e.session.edits.drags[0].target),
+                               np.array(twin.edits.drags[0].target), atol=1e-6)
+
+
 def test_stray_and_failing_events_never_raise(monkeypatch):
     e = _editor()
     e.handle_event(_event("pointer_move", 10, 10))  # no button down: ignored
