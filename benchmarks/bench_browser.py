@@ -63,18 +63,27 @@ PAGE_LOG_JS = r"""
       log.moves.push([ev.timeStamp, performance.now(), ev.offsetX, ev.offsetY, ev.buttons])
     }
   }, true)
-  document.addEventListener('load', (ev) => {
-    const img = ev.target
-    if (!isView(img) || !(img.naturalWidth > 1)) { return }
+  // A frame is shown when the view's image loads a new source, or (the editor's direct
+  // link) when the editor puts one on its canvas over the image ('shadeedit-frame').
+  const shown = (img, src, w, h) => {
     const t = performance.now()
-    const src = img.currentSrc || img.src
     const d = img.dataset
     const frame = d.shadeeditFrame
     requestAnimationFrame(() => log.shown.push(
-      [t, performance.now(), src, frame === undefined ? null : Number(frame),
-       img.naturalWidth, img.naturalHeight,
+      [t, performance.now(), src, frame === undefined ? null : Number(frame), w, h,
        { arrived: Number(d.shadeeditArrived), swapped: Number(d.shadeeditSwapped),
          moveTime: Number(d.shadeeditMoveTime) * 1e3 }]))
+  }
+  document.addEventListener('load', (ev) => {
+    const img = ev.target
+    if (!isView(img) || !(img.naturalWidth > 1)) { return }
+    shown(img, img.currentSrc || img.src, img.naturalWidth, img.naturalHeight)
+  }, true)
+  document.addEventListener('shadeedit-frame', (ev) => {
+    const img = ev.target
+    const canvas = img.parentElement && img.parentElement.querySelector('canvas.shadeedit-frame')
+    if (!isView(img) || !canvas) { return }
+    shown(img, 'canvas', canvas.width, canvas.height)
   }, true)
   new MutationObserver((mutations) => {
     for (const m of mutations) {

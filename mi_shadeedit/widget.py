@@ -45,11 +45,16 @@ import numpy as np
 
 from .edits import KERNELS
 from .errors import ShadeEditError
+from .frames import opaque, srgb_frame
+from .link import Link, frame_message
+from .reshade import Reshade
+from .reshade import supports as reshade_supports
 from .session import Session, check_background
 
 try:
     from jupyter_rfb import RemoteFrameBuffer
     from jupyter_rfb.widget import JS as _RFB_JS
+    from traitlets import Unicode
 except ImportError:  # pragma: no cover - exercised only without the extra
     raise ShadeEditError(
         "the Jupyter editor needs jupyter_rfb and JupyterLab: pip install '.[editor]'"
@@ -77,6 +82,8 @@ REST_SECONDS = 0.05
 #: Most samples (pixels x spp) in one refinement pass: 4 spp at 384x384, about 30 ms here;
 #: a move that comes while a pass renders waits for it.
 REFINE_SAMPLES = 4 * 384 * 384
+#: Frames over the direct link: raw 8-bit RGBA, row by row from the top.
+RAW_MIMETYPE = "image/x-shadeedit-rgba"
 #: JPEG quality of frames still being refined (the finished frame is sent lossless, PNG).
 JPEG_QUALITY = 85
 
@@ -183,6 +190,7 @@ RendercanvasAnywidgetModel.prototype._request_animation_frame = function () {
     const info = frame.shadeedit || {}
     for (const view of this.views) {
       const el = view.viewElement
+      if (view._seCanvasEl) { view._seCanvasEl.style.display = 'none' } // the comm's frame
       el.onload = null
       el.dataset.shadeeditFrame = frame.index
       el.dataset.shadeeditArrived = frame.seArrived
@@ -200,6 +208,104 @@ RendercanvasAnywidgetModel.prototype._request_animation_frame = function () {
   image.src = src
   image.decode().then(show, show)
 }
+
+// 4. The direct link (mi_shadeedit/link.py): where the kernel serves one and the page can
+//    reach it, events go out over it and frames come back over it as raw RGBA pixels, put
+//    on a canvas laid over the view's image (events still go to the image beneath). When
+//    the link closes, the canvases go and the comm carries everything again.
+RendercanvasAnywidgetModel.prototype._seOpenLink = function () {
+  if (this._seLinkTried) { return }
+  this._seLinkTried = true
+  const url = this.anymodel.get('_shadeedit_link')
+  if (!url || typeof WebSocket === 'undefined') { return }
+  let ws
+  try { ws = new WebSocket(url) } catch (e) { return }
+  ws.binaryType = 'arraybuffer'
+  ws.onopen = () => { this._seLink = ws }
+  ws.onmessage = (m) => { if (m.data instanceof ArrayBuffer) { this._seLinkFrame(m.data) } }
+  ws.onclose = () => {
+    if (this._seLink === ws) { this._seLink = null }
+    for (const view of this.views) {
+      if (view._seCanvasEl) { view._seCanvasEl.style.display = 'none' }
+    }
+  }
+}
+RendercanvasAnywidgetModel.prototype._seLinkFrame = function (data) {
+  // A frame is the rectangle (x, y, width, height) of the frame that changed since the last
+  // one; the model keeps the whole frame, and each view's canvas takes the rectangle.
+  const n = new DataView(data).getUint32(0, true)
+  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(data, 4, n)))
+  const arrived = performance.now()
+  const W = header.frame_width
+  const H = header.frame_height
+  const { x, y, width: w, height: h } = header
+  let image = this._seImage
+  if (!image || image.width !== W || image.height !== H) { image = new ImageData(W, H) }
+  this._seImage = image
+  const rect = new Uint8ClampedArray(data, 4 + n, w * h * 4)
+  for (let row = 0; row < h; row++) {
+    image.data.set(rect.subarray(row * w * 4, (row + 1) * w * 4), ((y + row) * W + x) * 4)
+  }
+  const info = header.shadeedit || {}
+  for (const view of this.views) {
+    view._sePaint(image, x, y, w, h)
+    const d = view.viewElement.dataset
+    d.shadeeditFrame = header.index
+    d.shadeeditArrived = arrived
+    d.shadeeditSwapped = performance.now()
+    if (info.t !== undefined && info.t !== null) { d.shadeeditMoveTime = info.t }
+    if (info.spp !== undefined && info.spp !== null) { d.shadeeditSpp = info.spp }
+    view.viewElement.dispatchEvent(new Event('shadeedit-frame', { bubbles: true }))
+  }
+  this._lastFrame = { index: header.index, timestamp: header.timestamp }
+  const ack = JSON.stringify({ type: 'shadeedit_ack', index: header.index })
+  if (this._seLink) { this._seLink.send(ack) }
+}
+BaseRenderView.prototype._sePaint = function (image, x = 0, y = 0, w = image.width,
+  h = image.height) {
+  const img = this.viewElement
+  if (!img || !this.wrapperElement) { return }
+  let canvas = this._seCanvasEl
+  if (!canvas) {
+    canvas = this._seCanvasEl = document.createElement('canvas')
+    canvas.className = 'shadeedit-frame'
+    Object.assign(canvas.style,
+      { position: 'absolute', pointerEvents: 'none', borderRadius: '5px' })
+    this.wrapperElement.appendChild(canvas)
+  }
+  if (canvas.width !== image.width || canvas.height !== image.height ||
+      canvas.style.display === 'none') {
+    canvas.width = image.width // a new canvas, or one hidden by a comm frame: all of it
+    canvas.height = image.height
+    x = 0
+    y = 0
+    w = image.width
+    h = image.height
+  }
+  // Over the image's content box (inside its border), wherever the page laid it out.
+  Object.assign(canvas.style, {
+    display: 'block',
+    left: `${img.offsetLeft + img.clientLeft}px`,
+    top: `${img.offsetTop + img.clientTop}px`,
+    width: `${img.clientWidth}px`,
+    height: `${img.clientHeight}px`
+  })
+  if (w > 0 && h > 0) { canvas.getContext('2d').putImageData(image, 0, 0, x, y, w, h) }
+}
+const _shadeeditAddView = RendercanvasAnywidgetModel.prototype.addView
+RendercanvasAnywidgetModel.prototype.addView = function (view) {
+  _shadeeditAddView.call(this, view)
+  this._seOpenLink()
+  if (this._seLink && this._seImage) { view._sePaint(this._seImage) }
+}
+const _shadeeditModelOnEvent = RendercanvasAnywidgetModel.prototype.onEvent
+RendercanvasAnywidgetModel.prototype.onEvent = function (event) {
+  const ws = this._seLink
+  if (ws && ws.readyState === 1 && event.type !== 'close') {
+    try { ws.send(JSON.stringify(event)); return } catch (e) { }
+  }
+  _shadeeditModelOnEvent.call(this, event)
+}
 """
 
 #: Names in jupyter_rfb's front end that :data:`FRONT_END_ADDITIONS` relies on.
@@ -207,7 +313,7 @@ _FRONT_END_NAMES = ("class BaseRenderView", "class AnywidgetRenderView",
                     "class RendercanvasAnywidgetModel", "_request_animation_frame ()",
                     "_registerEvents ()", "setThrottle (throttle)", "onEvent (event)",
                     "_send_response ()", "function getButtons", "function getModifiers",
-                    "function getTimestamp")
+                    "function getTimestamp", "addView (view)", "onEvent (event)")
 
 
 def front_end(base: str = _RFB_JS) -> str:
@@ -218,35 +324,18 @@ def front_end(base: str = _RFB_JS) -> str:
     return base
 
 
-def dr_opaque(value: float):
-    """``value`` as an opaque Dr.Jit Float: a new value does not compile a new kernel."""
-    import drjit as dr
-    import mitsuba as mi
-
-    return dr.opaque(mi.Float, float(value))
-
-
-def srgb_frame(rgba_sum, spp: int, resolution, background) -> np.ndarray:
-    """sRGB bytes ``(H, W, 3)`` of a sum of ``spp`` samples per pixel of RGBA film values.
-
-    ``rgba_sum`` is the flat Dr.Jit Float of an ``(H, W, 4)`` film (premultiplied RGB and
-    coverage), ``background`` a 3-value Float: each channel is ``rgb + (1 - alpha) * back``
-    (as :meth:`Session.render` composites it), clamped to [0, 1], encoded with the sRGB curve
-    and rounded to the nearest byte.
-    """
-    import drjit as dr
-    import mitsuba as mi
-
-    w, h = resolution
-    index = dr.arange(mi.UInt32, h * w * 3)
-    pixel = index // 3
-    channel = index - pixel * 3
-    inv = dr_opaque(1.0 / spp)
-    rgb = dr.gather(mi.Float, rgba_sum, pixel * 4 + channel) * inv
-    alpha = dr.gather(mi.Float, rgba_sum, pixel * 4 + 3) * inv
-    x = dr.clip(rgb + (1.0 - alpha) * dr.gather(mi.Float, background, channel), 0.0, 1.0)
-    y = dr.select(x <= 0.0031308, x * 12.92, 1.055 * dr.power(x, 1.0 / 2.4) - 0.055)
-    return np.array(mi.UInt8(mi.UInt32(y * 255.0 + 0.5))).reshape(h, w, 3)
+def changed_rect(old: np.ndarray | None, new: np.ndarray) -> tuple[int, int, int, int]:
+    """The smallest rectangle ``(x0, y0, x1, y1)`` of ``new`` (H, W, 4 bytes) outside which
+    it equals ``old``: all of it if there is no ``old`` of its size, empty if they are equal."""
+    h, w = new.shape[:2]
+    if old is None or old.shape != new.shape:
+        return 0, 0, w, h
+    diff = old.view(np.uint32)[..., 0] != new.view(np.uint32)[..., 0]
+    rows = np.flatnonzero(diff.any(axis=1))
+    if rows.size == 0:
+        return 0, 0, 0, 0
+    cols = np.flatnonzero(diff[rows[0]:rows[-1] + 1].any(axis=0))
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
 
 
 def _check_settings(size, spp, drag_spp, drag_scale, background, kernel, radius) -> None:
@@ -293,6 +382,8 @@ class Editor(RemoteFrameBuffer):
     """
 
     _esm = front_end()
+    #: URL of the kernel's direct link for the page (:mod:`~mi_shadeedit.link`), "" if none.
+    _shadeedit_link = Unicode("").tag(sync=True)
 
     def __new__(cls, scene, size=(384, 384), spp=16, drag_spp=1, drag_scale=1.0, kernel=None,
                 radius=None, background=BACKGROUND, **scene_params):
@@ -362,6 +453,19 @@ class Editor(RemoteFrameBuffer):
         #: Samples per pixel of the newest frame drawn (None before the first).
         self.frame_spp: int | None = None
         self.message = ""  # the last problem a gesture ran into (shown with self.print)
+        #: Drag frames re-shade the view's primary hits and light samples, kept from the first
+        #: frame of the drag, instead of rendering (:mod:`~mi_shadeedit.reshade`): "auto"
+        #: where that estimates what the scene's integrator renders (``direct``), True (any
+        #: integrator: direct light alone while dragging), False (always render).
+        self.reshade: bool | str = "auto"
+        self._reshade: Reshade | None = None  # the view of the drag in progress
+        self._link_acked = 0  # the newest frame the page acknowledged over the link
+        self._link_sent: np.ndarray | None = None  # the last frame sent over it (RGBA)
+        #: While a button is down and the browser is on this machine, Dr.Jit renders with
+        #: one thread fewer, leaving a core to the browser (:meth:`_share_cores`).
+        self.leave_core = True
+        self._saved_threads: int | None = None
+        self._start_link()
 
     # ------------------------------------------------------------ frames
     @property
@@ -417,6 +521,7 @@ class Editor(RemoteFrameBuffer):
         self.quality = 100 if self.frame_spp >= self.spp else JPEG_QUALITY
         if self.frame_spp < self.spp:
             self._schedule_refinement()
+        frame = frame[..., :3]  # a view: the direct link sends the RGBA bytes beneath it
         if self.soundness:
             frame = self._guarded(self._with_soundness, frame)
         return frame
@@ -449,9 +554,10 @@ class Editor(RemoteFrameBuffer):
             self.request_draw()
 
     def _refine(self) -> np.ndarray:
-        """One more pass of the progressive frame; returns the average so far (sRGB bytes)."""
+        """One more pass of the progressive frame; returns the average so far: sRGB bytes
+        ``(H, W, 4)`` (alpha 255)."""
         res = self.frame_resolution()
-        if self._sum is None or self._sum_res != res:
+        if self._sum_res != res or self._sum_spp == 0:
             self._sum, self._sum_spp, self._sum_res, self._frame = None, 0, res, None
         done = self._sum_spp
         if done >= self.spp and self._frame is not None:
@@ -459,11 +565,22 @@ class Editor(RemoteFrameBuffer):
             return self._frame
         if done == 0:
             n = min(self.drag_spp, self.spp)
+            view = self._reshade_view() if n == 1 < self.spp else None
+            if view is not None:
+                # A drag's frame: its first pass re-shaded, straight to bytes in one kernel.
+                # Its film values are made only if it is refined (by then the scene may
+                # have changed, and the pass started over).
+                self._sum, self._sum_spp = None, 1
+                self.frame_spp = 1
+                self._frame = view.frame(self._background_rgb())
+                return self._frame
         else:  # double the samples, within what a pass may take
             n = min(self.spp - done, done, max(1, REFINE_SAMPLES // (res[0] * res[1])))
+            if self._sum is None:  # the first pass was re-shaded: its film values now
+                self._sum = self._reshade.shade()
         # Seeds: one per pass, distinct (the pass's sample offset), so passes average out.
         rgba = self._render_pass(n, seed=done)
-        weight = dr_opaque(n)
+        weight = opaque(n)
         self._sum = rgba * weight if self._sum is None else self._sum + rgba * weight
         self._sum_spp = done + n
         self.frame_spp = self._sum_spp
@@ -484,6 +601,23 @@ class Editor(RemoteFrameBuffer):
         image = mi.render(self.session.scene, sensor=self.camera(), spp=spp, seed=seed)
         return image.array
 
+    def _reshade_view(self) -> Reshade | None:
+        """The re-shading view of the drag in progress (traced at its first frame), or None
+        if frames are rendered (not dragging, or :attr:`reshade` says so)."""
+        if self._gesture != "drag" or not self._reshading():
+            return None
+        sensor = self.camera()
+        if self._reshade is None or self._reshade.sensor is not sensor:
+            self._reshade = Reshade(self.session.scene, sensor,
+                                    [s.shape for s in self.session.shapes.values()])
+        return self._reshade
+
+    def _reshading(self) -> bool:
+        """Whether drag frames are re-shaded (see :attr:`reshade`)."""
+        if self.reshade == "auto":
+            return reshade_supports(self.session.scene)
+        return bool(self.reshade)
+
     @staticmethod
     def _check_finite(values) -> None:
         import drjit as dr
@@ -491,16 +625,11 @@ class Editor(RemoteFrameBuffer):
         if not dr.all(dr.isfinite(values)):
             raise ShadeEditError("the render produced NaN or Inf values")
 
-    def _background_rgb(self):
-        """The background as a 3-value Dr.Jit Float (black: the scene's own, None)."""
-        import mitsuba as mi
-
+    def _background_rgb(self) -> tuple[float, float, float]:
+        """The linear background colour of the frames (black: the scene's own, None)."""
         back = (0.0, 0.0, 0.0) if self.background is None else check_background(self.background)
         back = np.broadcast_to(np.asarray(back, np.float32).ravel(), (3,))
-        key = tuple(float(v) for v in back)
-        if getattr(self, "_back_key", None) != key:
-            self._back_key, self._back = key, mi.Float(np.ascontiguousarray(back))
-        return self._back
+        return tuple(float(v) for v in back)
 
     def _schedule_refinement(self) -> None:
         """Ask for the next pass: now, or once the pointer has rested ``rest_seconds``."""
@@ -524,10 +653,114 @@ class Editor(RemoteFrameBuffer):
 
     def send(self, content, buffers=None):
         """ipywidgets' send; a frame also carries the page's timestamp of the newest event it
-        shows (``t``, seconds on the page's clock) and its samples per pixel (``spp``)."""
+        shows (``t``, seconds on the page's clock) and its samples per pixel (``spp``). Raw
+        frames go over the direct link (:meth:`_rfb_send_frame`)."""
         if isinstance(content, dict) and content.get("type") == "framebufferdata":
             content = {**content, "shadeedit": {"t": self._event_time, "spp": self.frame_spp}}
+            if content.get("mimetype") == RAW_MIMETYPE:
+                if not self._link.send(frame_message(content, buffers[0])):
+                    self._link_acked = self._rfb_frame_index  # gone: the comm takes over
+                    self.request_draw()
+                return
         super().send(content, buffers)
+
+    # ------------------------------------------------------------ the direct link
+    def _start_link(self) -> None:
+        """Serve the page a direct WebSocket (:mod:`~mi_shadeedit.link`), where this runs in
+        a kernel (an asyncio loop) and ``MI_SHADEEDIT_LINK`` is not 0."""
+        self._link = Link(self._link_message, self._link_connected, self._link_closed)
+        if os.environ.get("MI_SHADEEDIT_LINK", "1") == "0":
+            return
+        try:
+            asyncio.get_running_loop()
+        except RuntimeError:  # a script: no page to serve
+            return
+        try:
+            self._link.start()
+        except Exception as e:  # no socket here: the comm does it all, as in jupyter_rfb
+            self.print(f"shadeedit: the editor's direct link is off ({e}); using the comm")
+            return
+        self._shadeedit_link = self._link.url
+
+    def _link_message(self, content: dict) -> None:
+        if content.get("type") == "shadeedit_ack":
+            self._link_acked = max(self._link_acked, int(content.get("index", 0)))
+            self._rfb_schedule_maybe_draw()
+        elif "type" in content:
+            self._rfb_handle_msg(self, content, [])
+
+    def _link_connected(self) -> None:
+        self._link_acked = self._rfb_frame_index  # nothing in flight on the link yet
+        self._link_sent = None  # a new page: its first frame is whole
+        self.request_draw()  # the page's canvas gets a frame at once
+
+    def _link_closed(self) -> None:
+        self._share_cores(False)
+        self._link_acked = self._rfb_frame_index
+        self.request_draw()  # the comm's next frame replaces the canvas
+
+    def _rfb_maybe_draw(self):
+        """jupyter_rfb's draw scheduling; over the link, frames in flight are counted from
+        the link's own acknowledgements."""
+        if not self._link.connected:
+            return super()._rfb_maybe_draw()
+        in_flight = self._rfb_frame_index - self._link_acked
+        if (self._rfb_draw_requested and in_flight < self.max_buffered_frames
+                and self._has_visible_views):
+            self._rfb_draw_requested = False
+            with self._output_context:
+                array = self.get_frame()
+                if array is not None:
+                    self._rfb_send_frame(array)
+
+    def _rfb_send_frame(self, array, is_lossless_redraw=False):
+        """Send a frame: raw RGBA pixels over the link where the page is connected (nothing
+        to encode or decode, and lossless), else jupyter_rfb's JPEG/PNG over the comm."""
+        if not self._link.connected:
+            return super()._rfb_send_frame(array, is_lossless_redraw)
+        if array.size == 0:
+            return
+        self._rfb_cancel_lossless_draw()
+        self._rfb_frame_index += 1
+        self._rfb_last_frame = array
+        h, w = array.shape[:2]
+        rgba = self._frame
+        if rgba is None or rgba.shape != (h, w, 4) or not np.shares_memory(array, rgba):
+            rgba = np.empty((h, w, 4), np.uint8)  # not the progressive frame (an overlay)
+            rgba[..., :3], rgba[..., 3] = array[..., :3], 255
+        # Only the rectangle that changed since the last frame sent (a drag changes the
+        # object's pixels alone): fewer bytes to copy, send and put on the canvas.
+        x0, y0, x1, y1 = changed_rect(self._link_sent, rgba)
+        self._link_sent = rgba
+        self.send({"type": "framebufferdata", "mimetype": RAW_MIMETYPE, "frame_width": w,
+                   "frame_height": h, "x": x0, "y": y0, "width": x1 - x0, "height": y1 - y0,
+                   "index": self._rfb_frame_index, "timestamp": time.time()},
+                  [np.ascontiguousarray(rgba[y0:y1, x0:x1]).data])
+
+    def _share_cores(self, held: bool) -> None:
+        """While a button is down and the page is on this machine (the link is up), Dr.Jit
+        leaves one core to the browser (:attr:`leave_core`); all again when it comes up.
+
+        The browser and the kernel then share the machine: with every core rendering, the
+        page's input and painting wait for the kernel's threads, and one thread that lost
+        its core holds up each kernel (in the browser on 2 cores: 41-45 ms a move with both
+        threads, 34-36 ms with one). Switching costs a few ms, so it happens per gesture.
+        """
+        import drjit as dr
+
+        if held and self._saved_threads is None and self.leave_core and self._link.connected:
+            n = dr.thread_count()
+            if n > 1:
+                self._saved_threads = n
+                dr.set_thread_count(n - 1)
+        elif not held and self._saved_threads is not None:
+            dr.set_thread_count(self._saved_threads)
+            self._saved_threads = None
+
+    def close(self, *args, **kwargs):
+        self._share_cores(False)
+        self._link.stop()
+        super().close(*args, **kwargs)
 
     # ------------------------------------------------------------ editing
     def _pixel(self, x: float, y: float) -> tuple[float, float]:
@@ -597,6 +830,7 @@ class Editor(RemoteFrameBuffer):
             if self._drag is not None:
                 self._drag.commit()  # the scene stays as shown: refinement goes on
             self._gesture, self._drag = None, None
+            self._share_cores(False)
             self._moved_at = -math.inf  # the pointer rests: refinement needs no wait
             if self.drag_scale < 1:
                 self._changed()  # the frame at rest has another resolution
@@ -616,6 +850,7 @@ class Editor(RemoteFrameBuffer):
             if self._drag is not None:  # a drag that fails is taken back whole
                 self._drag.cancel()
             self._gesture, self._drag = None, None
+            self._share_cores(False)
             self.session.apply()
             self._changed()
             self.message = str(e)
@@ -632,6 +867,7 @@ class Editor(RemoteFrameBuffer):
         x, y = float(event["x"]), float(event["y"])
         self._last = (x, y)
         self._drag = None
+        self._reshade = None  # traced again at the drag's first frame: the scene may differ
         pick = self.session.pick(*self._pixel(x, y), sensor=self.camera(False))
         if pick is not None and not np.array_equal(self.session.center(pick.shape),
                                                    self.orbit_center):
@@ -647,6 +883,7 @@ class Editor(RemoteFrameBuffer):
                 args.setdefault("kernel", "wendland")  # the operators' own default
             self._drag = self.session.begin_drag(pick.point, shape=pick.shape, **args)
         self._gesture = "drag" if self._drag is not None else "orbit"
+        self._share_cores(True)
         if self.drag_scale < 1:
             self._changed()  # frames while the button is down have another resolution
 
