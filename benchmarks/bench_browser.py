@@ -222,7 +222,8 @@ def run_cell(page, index: int) -> None:
 def open_notebook(page, url: str, name: str, timeout_ms: int = 120_000):
     """Open notebook ``name``, wait for the kernel, run cell 0 and return the widget's image
     element once it shows a frame."""
-    page.goto(f"{url}/lab/tree/{name}?token={TOKEN}")
+    # reset: a fresh workspace, so no notebook of an earlier run is restored beside it.
+    page.goto(f"{url}/lab/tree/{name}?token={TOKEN}&reset")
     page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=timeout_ms)
     # The kernel is up when the status bar says so (JupyterLab 4: "... | Idle").
     page.wait_for_function("document.body.innerText.includes('| Idle')", timeout=timeout_ms)

@@ -100,7 +100,6 @@ class Reshade:
         result = mi.Color3f(0.0)
         if not settings["hide_emitters"]:
             result += si.emitter(scene).eval(si)
-        valid = hit | (not settings["hide_emitters"] and scene.environment() is not None)
         bsdf = si.bsdf(ray)
         edited = mi.Bool(False)
         for shape in shapes:
@@ -127,7 +126,7 @@ class Reshade:
         self._si = take(si)
         self._samples = [(take(wo), take(weight * ray_weight)) for wo, weight in samples]
         self._base = take(result)
-        self._pixels = self._film(result, valid)
+        self._pixels = self._film(result, hit)  # coverage: what mi.render records
         self._static, self._static_key = None, None  # the unedited pixels' sRGB bytes
         dr.eval(self._pixels, self._index, self._si, self._samples, self._base)
 

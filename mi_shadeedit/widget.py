@@ -41,6 +41,7 @@ import math
 import os
 import time
 
+import drjit as dr
 import numpy as np
 
 from .edits import KERNELS
@@ -746,8 +747,6 @@ class Editor(RemoteFrameBuffer):
         its core holds up each kernel (in the browser on 2 cores: 41-45 ms a move with both
         threads, 34-36 ms with one). Switching costs a few ms, so it happens per gesture.
         """
-        import drjit as dr
-
         if held and self._saved_threads is None and self.leave_core and self._link.connected:
             n = dr.thread_count()
             if n > 1:

@@ -96,14 +96,24 @@ def _shown(page) -> dict:
     }""")
 
 
-def test_a_mouse_drag_in_jupyterlab_moves_the_highlight(lab, tmp_path):
+#: How frames and events travel: the editor's direct WebSocket (the page and the kernel on one
+#: machine, as here), or jupyter_rfb's comm alone (a remote server; MI_SHADEEDIT_LINK=0).
+#: One line each: the cell keeps its height, and the page lays the widget out where the
+#: comparisons below expect it (a screenshot of an image at a fractional row has a row more).
+CHANNELS = {"link": "import os; os.environ['MI_SHADEEDIT_LINK'] = '1'",
+            "comm": "import os; os.environ['MI_SHADEEDIT_LINK'] = '0'"}
+
+
+@pytest.mark.parametrize("channel", list(CHANNELS))
+def test_a_mouse_drag_in_jupyterlab_moves_the_highlight(lab, tmp_path, channel):
     from playwright.sync_api import sync_playwright
 
     url, root = lab
-    edits_out, frames_out = root / "edits.json", root / "frames.json"
-    cells = harness.editor_cells(SPHERE_XML, SIZE, frames_out, spp=SPP)
+    edits_out, frames_out = root / f"edits-{channel}.json", root / f"frames-{channel}.json"
+    cells = harness.editor_cells(SPHERE_XML, SIZE, frames_out, prelude=CHANNELS[channel],
+                                 spp=SPP)
     cells.append(f"editor.session.save_edits({str(edits_out)!r})")
-    harness.write_notebook(root / "editor.ipynb", cells)
+    harness.write_notebook(root / f"editor-{channel}.ipynb", cells)
     errors: list[str] = []
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=_chromium(), headless=True,
@@ -113,7 +123,7 @@ def test_a_mouse_drag_in_jupyterlab_moves_the_highlight(lab, tmp_path):
             page.add_init_script(harness.PAGE_LOG_JS)
             page.on("pageerror", lambda e: errors.append(str(e)))
             try:
-                view = harness.open_notebook(page, url, "editor.ipynb")
+                view = harness.open_notebook(page, url, f"editor-{channel}.ipynb")
             except Exception:
                 page.screenshot(path=str(tmp_path / "page.png"))
                 raise
@@ -171,6 +181,9 @@ def test_a_mouse_drag_in_jupyterlab_moves_the_highlight(lab, tmp_path):
     assert drag["moves"] >= MOVES // 2 and drag["unanswered"] == 0
     assert drag["frames_during_drag"] >= 6 and drag["distinct_positions_shown"] >= 6
     assert drag["frame_sizes"] == [(SIZE - 2, SIZE - 2)]  # the image inside its 1 px border
+    # Over the link the frames are put on the editor's canvas; over the comm, image sources.
+    during = {shown[2] == "canvas" for shown in log["shown"] if t0 <= shown[1] <= t1}
+    assert during == {channel == "link"}
     # The pointer rested with the button down: the page showed the finished frame then.
     assert rested["spp"] == SPP
     assert not errors and not log["errors"], errors + log["errors"]
