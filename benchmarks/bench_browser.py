@@ -452,6 +452,10 @@ def run(cfg: Config) -> Iterator[Row]:
     size, drags, steps = 384, max(2, min(cfg.repeats, 5)), 90
     load = os.getloadavg()[0]
     m = measure(SPHERE_XML, size=size, drags=drags, steps=steps)
+    # The same over jupyter_rfb's comm alone (what a page gets that cannot reach the kernel's
+    # direct link: a remote server), for the record beside it.
+    comm = measure(SPHERE_XML, size=size, drags=drags, steps=steps,
+                   prelude="import os; os.environ['MI_SHADEEDIT_LINK'] = '0'")
     kernel = kernel_step(size, cfg.repeats)["steps"]  # the kernel-side row, this same run
     t, t_kernel = _median(m["per_move_ms"]), _median(kernel)
     fps = m["frames_during_drag"] / max(m["drag_seconds"], 1e-9)
@@ -483,6 +487,11 @@ def run(cfg: Config) -> Iterator[Row]:
             "get_frame_median_ms": _median(m["get_frame_ms"]),
             "load_average_1min_before": load,
             "page_errors": m["page_errors"],
+            "comm_only": {"per_move_median_ms": _median(comm["per_move_ms"]),
+                          "per_frame_median_ms": _median(comm["per_frame_ms"]),
+                          "frames_per_second": comm["frames_during_drag"]
+                          / max(comm["drag_seconds"], 1e-9),
+                          "breakdown_median_ms": breakdown(comm)},
         },
     )
 

@@ -23,12 +23,16 @@ Mouse and keys:
 Frames are progressive: every change (a pointer move, an undo) is shown at once at the widget's
 own resolution with ``drag_spp`` samples per pixel, and while nothing changes the editor keeps
 adding samples (new seeds, averaged) up to ``spp``, so a crisp image follows as soon as the
-pointer rests, button down or not; the finished frame is sent lossless. Pointer moves are
-coalesced: the kernel applies only the newest one it has read when it draws, and one frame at
-a time is on its way to the page. The page side is jupyter_rfb's own front end with a few
-additions (see :data:`FRONT_END_ADDITIONS`): it sends pointer moves as they happen (not 20 ms
-later), shows the newest frame as soon as it is decoded, and no longer fails on printable keys
-such as R. ``benchmarks/bench_browser.py`` measures the whole loop in a real browser.
+pointer rests, button down or not; the finished frame is sent lossless. While a drag moves,
+its frames are re-shaded from the hits and light samples traced at its first frame
+(:mod:`~mi_shadeedit.reshade`, :attr:`Editor.reshade`). Pointer moves are coalesced: the kernel
+applies only the newest one it has read when it draws, and one frame at a time is on its way
+to the page. The page side is jupyter_rfb's own front end with a few additions (see
+:data:`FRONT_END_ADDITIONS`): it sends pointer moves as they happen (not 20 ms later), shows
+the newest frame as soon as it is decoded, no longer fails on printable keys such as R, and,
+where it can reach the kernel's direct WebSocket (:mod:`~mi_shadeedit.link`: the browser on
+the kernel's machine), sends events and receives raw frames over it instead of the comm.
+``benchmarks/bench_browser.py`` measures the whole loop in a real browser.
 
 Everything the mouse does is also a method (:meth:`Editor.drag_pixels`, :meth:`undo`, ...), and
 ``editor.session`` is the Session underneath, for saving edits or rendering offline.
