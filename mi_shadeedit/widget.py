@@ -761,8 +761,9 @@ class Editor(RemoteFrameBuffer):
             self._saved_threads = None
 
     def close(self, *args, **kwargs):
-        self._share_cores(False)
-        self._link.stop()
+        if hasattr(self, "_link"):  # not if __init__ failed before it
+            self._share_cores(False)
+            self._link.stop()
         super().close(*args, **kwargs)
 
     # ------------------------------------------------------------ editing

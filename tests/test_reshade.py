@@ -53,6 +53,23 @@ def test_a_reshaded_frame_is_mi_render_bit_for_bit_before_and_after_edits(seed):
     np.testing.assert_array_equal(np.array(view.shade()).reshape(before.shape), before)
 
 
+def test_the_analytic_sphere_reshades_as_it_renders(tmp_path):
+    # Mitsuba's `sphere`: the lookup is evaluated per shading point from the edit buffer the
+    # Session writes; the cached hits read the newest one.
+    scene = tmp_path / "ball.xml"
+    scene.write_text(SPHERE_XML.read_text().replace(
+        '<shape type="ply" id="sphere">\n        <string name="filename"'
+        ' value="meshes/uvsphere.ply"/>', '<shape type="sphere" id="ball">'))
+    s = se.Session(scene, width=SIZE[0], height=SIZE[1])
+    assert s.default_shape == "ball"
+    view, sensor = _view(s)
+    before = np.array(view.shade())
+    _drag(s)
+    shaded = np.array(view.shade()).reshape(SIZE[1], SIZE[0], 4)
+    np.testing.assert_array_equal(shaded, _rendered(s, sensor))
+    assert np.abs(shaded.ravel() - before).max() > 0.05
+
+
 def test_frame_bytes_are_the_editors_srgb_of_shade():
     s = _session()
     view, sensor = _view(s)
