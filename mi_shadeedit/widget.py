@@ -432,8 +432,6 @@ class Editor(RemoteFrameBuffer):
         self.pixel_ratio = 1.0
         self._gesture: str | None = None  # "drag" or "orbit" while a button is down
         self._drag = None  # the session's edit in progress, while the left button edits
-        #: What the left button does on an object: "drag", "scale", "rotate", "split" or
-        #: "square" (keys D, S, T, P, Q).
         self.tool = "drag"
         #: Show the soundness report (folds red, stretch blue) over the frames (key F).
         self.soundness = False
@@ -473,6 +471,18 @@ class Editor(RemoteFrameBuffer):
         self._start_link()
 
     # ------------------------------------------------------------ frames
+    @property
+    def tool(self) -> str:
+        """What the left button does on an object: "drag", "scale", "rotate", "split" or
+        "square" (keys D, S, T, P, Q)."""
+        return self._tool
+
+    @tool.setter
+    def tool(self, name: str) -> None:
+        if name not in TOOLS.values():
+            raise ShadeEditError(f"unknown tool {name!r}; use one of {', '.join(TOOLS.values())}")
+        self._tool = name
+
     @property
     def interacting(self) -> bool:
         """A button is down."""

@@ -421,3 +421,11 @@ def test_the_soundness_overlay_shows_a_fold_in_red():
     assert red.sum() > 3
     e.handle_event({"event_type": "key_down", "key": "f", "modifiers": ()})
     assert not e.soundness and e.get_frame().shape == plain.shape
+
+
+def test_an_unknown_tool_is_one_clear_error():
+    e = _editor()
+    e.tool = "rotate"
+    with pytest.raises(se.ShadeEditError, match="unknown tool 'turn'; use one of drag, scale"):
+        e.tool = "turn"
+    assert e.tool == "rotate"
