@@ -175,3 +175,29 @@ def test_drag_frames_are_the_same_reshaded_or_rendered(reshade):
             frame = editor.get_frame()
         frames.append(frame)
     np.testing.assert_array_equal(frames[-2], frames[-1])
+
+
+def test_over_the_link_a_hidpi_page_and_the_soundness_overlay_show_as_sent():
+    from tornado.websocket import websocket_connect
+
+    async def main():
+        with contextlib.redirect_stdout(io.StringIO()):
+            e = Editor(SPHERE_XML, size=(48, 40), spp=2, **ORTHO)
+        page = Page(await websocket_connect(e._shadeedit_link))
+        e._has_visible_views = True
+        # A screen with 2 pixels a logical pixel: frames at 96x80, whole on a new size.
+        await page.send("resize", width=48, height=40, pixel_ratio=2.0)
+        await page.settle(e)
+        assert page.canvas.shape == (80, 96, 4)
+        np.testing.assert_array_equal(page.canvas, e._frame)
+        # F: the overlay is drawn over a copy of the frame (not the progressive frame itself).
+        e.drag_pixels((20.5, 18.5), (28.5, 22.5))
+        await page.send("key_down", key="f", modifiers=[])
+        await page.settle(e)
+        assert e.soundness
+        np.testing.assert_array_equal(page.canvas[..., :3], e._rfb_last_frame)
+        assert (page.canvas[..., 3] == 255).all()
+        assert not np.array_equal(page.canvas, e._frame)
+        e._link.stop()
+
+    _run(main())
