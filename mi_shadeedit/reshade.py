@@ -118,13 +118,17 @@ class Reshade:
             result += dr.select(still, bsdf.eval(ctx, si, wo, still) * weight, 0.0)
             samples.append((wo, weight))
         result *= ray_weight
+        samples = [(wo, weight * ray_weight) for wo, weight in samples]
+        # All of it in one kernel: gathers from unevaluated values would evaluate each
+        # source (each field of si) in a kernel of its own, tracing the rays again each time.
+        dr.eval(si, hit, edited, result, samples)
 
         # The edited pixels, compacted: per frame only they are shaded.
         self._index = dr.compress(edited)
         self.count = dr.width(self._index)
         take = lambda value: dr.gather(type(value), value, self._index)  # noqa: E731
         self._si = take(si)
-        self._samples = [(take(wo), take(weight * ray_weight)) for wo, weight in samples]
+        self._samples = [(take(wo), take(weight)) for wo, weight in samples]
         self._base = take(result)
         self._pixels = self._film(result, hit)  # coverage: what mi.render records
         self._static, self._static_key = None, None  # the unedited pixels' sRGB bytes
