@@ -177,3 +177,16 @@ def test_a_film_that_filters_samples_across_pixels_is_refused():
         "type": "hdrfilm", "width": 8, "height": 8, "rfilter": {"type": "gaussian"}}})
     with pytest.raises(ShadeEditError, match="box-filtered"):
         Reshade(s.scene, sensor, [])
+
+
+def test_a_view_is_traced_in_a_few_kernels_not_one_per_field():
+    # Gathering the edited pixels from unevaluated hits once ran a kernel (a ray trace) per
+    # field of the SurfaceInteraction: ~45 launches, 300 ms at the start of every drag.
+    from mi_shadeedit.kernels import KernelLog
+
+    s = _session()
+    sensor = s.camera(SIZE, alpha=True)
+    Reshade(s.scene, sensor, [e.shape for e in s.shapes.values()])  # compiled once
+    with KernelLog() as log:
+        Reshade(s.scene, sensor, [e.shape for e in s.shapes.values()])
+    assert log.launches <= 8, log.summary()  # 6 here: the trace, the compaction, the gathers
