@@ -55,6 +55,7 @@ from .link import Link, frame_message
 from .reshade import Reshade
 from .reshade import supports as reshade_supports
 from .session import Session, check_background
+from .values import MAX_SPP, number
 
 try:
     from jupyter_rfb import RemoteFrameBuffer
@@ -456,11 +457,7 @@ class Editor(RemoteFrameBuffer):
         #: Samples per pixel of the newest frame drawn (None before the first).
         self.frame_spp: int | None = None
         self.message = ""  # the last problem a gesture ran into (shown with self.print)
-        #: Drag frames re-shade the view's primary hits and light samples, kept from the first
-        #: frame of the drag, instead of rendering (:mod:`~mi_shadeedit.reshade`): "auto"
-        #: where that estimates what the scene's integrator renders (``direct``), True (any
-        #: integrator: direct light alone while dragging), False (always render).
-        self.reshade: bool | str = "auto"
+        self.reshade = "auto"
         self._reshade: Reshade | None = None  # the view of the drag in progress
         self._link_acked = 0  # the newest frame the page acknowledged over the link
         self._link_sent: np.ndarray | None = None  # the last frame sent over it (RGBA)
@@ -469,6 +466,49 @@ class Editor(RemoteFrameBuffer):
         self.leave_core = True
         self._saved_threads: int | None = None
         self._start_link()
+
+    # ------------------------------------------------------------ settings
+    @property
+    def spp(self) -> int:
+        """Samples per pixel a frame is refined to while nothing changes."""
+        return self._spp
+
+    @spp.setter
+    def spp(self, value: int) -> None:
+        self._spp = number(value, "spp", lo=1, hi=MAX_SPP, integer=True)
+
+    @property
+    def drag_spp(self) -> int:
+        """Samples per pixel of the first frame after a change."""
+        return self._drag_spp
+
+    @drag_spp.setter
+    def drag_spp(self, value: int) -> None:
+        self._drag_spp = number(value, "drag_spp", lo=1, hi=MAX_SPP, integer=True)
+
+    @property
+    def drag_scale(self) -> float:
+        """Size of the frames while a button is down, as a fraction of the logical size."""
+        return self._drag_scale
+
+    @drag_scale.setter
+    def drag_scale(self, value: float) -> None:
+        self._drag_scale = number(value, "drag_scale", lo=0, hi=1, lo_open=True)
+
+    @property
+    def reshade(self) -> bool | str:
+        """Drag frames re-shade the view's primary hits and light samples, kept from the
+        first frame of the drag, instead of rendering (:mod:`~mi_shadeedit.reshade`):
+        "auto" where that estimates what the scene's integrator renders (``direct``), True
+        (any integrator: direct light alone while dragging), False (always render)."""
+        return self._reshade_mode
+
+    @reshade.setter
+    def reshade(self, value: bool | str) -> None:
+        if value not in ("auto", True, False) or isinstance(value, (int, float)) and \
+                not isinstance(value, bool):
+            raise ShadeEditError(f"reshade must be 'auto', True or False, got {value!r}")
+        self._reshade_mode = value
 
     # ------------------------------------------------------------ frames
     @property

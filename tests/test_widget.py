@@ -429,3 +429,15 @@ def test_an_unknown_tool_is_one_clear_error():
     with pytest.raises(se.ShadeEditError, match="unknown tool 'turn'; use one of drag, scale"):
         e.tool = "turn"
     assert e.tool == "rotate"
+
+
+@pytest.mark.parametrize(("name", "value"), [
+    ("spp", 0), ("spp", 2.5), ("spp", "4"), ("drag_spp", -1), ("drag_scale", 0),
+    ("drag_scale", 1.5), ("reshade", "bogus"), ("reshade", 1), ("tool", None)])
+def test_settings_changed_after_construction_are_checked_too(name, value):
+    e = _editor()
+    before = getattr(e, name)
+    with pytest.raises(se.ShadeEditError, match=name if name != "tool" else "unknown tool"):
+        setattr(e, name, value)
+    assert getattr(e, name) == before
+    assert e.get_frame() is not None  # still draws
