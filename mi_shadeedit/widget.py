@@ -713,9 +713,8 @@ class Editor(RemoteFrameBuffer):
         if isinstance(content, dict) and content.get("type") == "framebufferdata":
             content = {**content, "shadeedit": {"t": self._event_time, "spp": self.frame_spp}}
             if content.get("mimetype") == RAW_MIMETYPE:
-                if not self._link.send(frame_message(content, buffers[0])):
-                    self._link_acked = self._rfb_frame_index  # gone: the comm takes over
-                    self.request_draw()
+                # A page gone meanwhile is detached by the link (_link_closed redraws).
+                self._link.send(frame_message(content, buffers[0]))
                 return
         super().send(content, buffers)
 

@@ -2,7 +2,8 @@
 
 The reference is Mitsuba's own ``direct`` integrator through ``mi.render``: bit for bit where it
 samples as the re-shading does (emitter samples only, scenes/sphere.xml), and in expectation
-where it also samples the BSDF (an area light, MIS). Scenes are built here (no ../shared).
+where it also samples the BSDF (an area light, MIS). Scenes are built here from the
+repository's own files.
 """
 
 import mitsuba as mi
