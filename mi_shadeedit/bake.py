@@ -83,6 +83,10 @@ class MeshData:
     world_attribute
         ``(V, 3)`` the BSDF's normal attribute as stored (world space; zero rows on a
         flat-shaded mesh's unedited vertices, where the BSDF keeps the face normal).
+    lattice
+        The faces whose lookup is sampled finer than their corners
+        (:class:`~mi_shadeedit.edits.lattice.Lattice`, object space), and ``edge`` each
+        face's longest edge (object space; the lattices' jump rule).
     """
 
     positions: np.ndarray
@@ -94,6 +98,8 @@ class MeshData:
     world_normals: np.ndarray
     world_own_normals: np.ndarray | None
     world_attribute: np.ndarray
+    lattice: object = None
+    edge: np.ndarray | None = None
 
 
 def _mesh(session, shape):
@@ -142,8 +148,84 @@ def mesh_data(session, shape: str | None = None) -> MeshData:
         uvs = np.array(params[f"{prefix}vertex_texcoords"], np.float64).reshape(-1, 2)
         if len(uvs) != len(world_p):
             uvs = None
+    corners = m.rest[m.faces]
+    edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
+                   for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
     return MeshData(m.rest.copy(), m.faces.copy(), normals, own, uvs, world_p, world_n,
-                    own_world, attribute)
+                    own_world, attribute, m.lattice, edge)
+
+
+def refined(data: MeshData) -> MeshData:
+    """The mesh with every face that has a lattice cut into its sub-triangles, each new
+    vertex carrying its sample's normal: the shading of the ``shadeedit`` BSDF, as vertex
+    normals any renderer interpolates. A sub-triangle across a jump of the lookup (the
+    lattice shows its nearest sample there) is cut into its three corners' regions, each
+    with that corner's normal. Faces without a lattice are kept as they are."""
+    from .edits.lattice import JUMP_ANGLE, _subtriangles, jump_threshold, lattice_bary
+
+    lattice = data.lattice
+    if lattice is None or not len(lattice):
+        return data
+    keep = np.ones(len(data.faces), bool)
+    keep[lattice.faces] = False
+    positions, normals, uvs = [data.positions], [data.normals], [data.uvs]
+    faces = [data.faces[keep]]
+    base = len(data.positions)
+    for r in np.unique(lattice.res):
+        r = int(r)
+        which = np.flatnonzero(lattice.res == r)
+        f = lattice.faces[which]
+        b = lattice_bary(r)  # (M, 3)
+        m = len(b)
+        corner_p = data.positions[data.faces[f]]  # (K, 3, 3)
+        p = np.einsum("mc,kcx->kmx", b, corner_p)
+        rows = lattice.offset[which, None] + np.arange(m)
+        n = lattice.n[rows]
+        uv = (np.einsum("mc,kcx->kmx", b, data.uvs[data.faces[f]])
+              if data.uvs is not None else None)
+        sub = _subtriangles(r)  # (r², 3)
+        sp, sn = p[:, sub], n[:, sub]  # (K, r², 3, 3)
+        pairs = ((0, 1), (1, 2), (2, 0))
+        lp = lattice.p[rows][:, sub]
+        spread = np.max([np.sum((lp[:, :, a] - lp[:, :, c]) ** 2, -1) for a, c in pairs], 0)
+        agree = np.min([np.sum(sn[:, :, a] * sn[:, :, c], -1) for a, c in pairs], 0)
+        jump = ((spread > jump_threshold(data.edge[f], r)[:, None])
+                | (agree < np.cos(JUMP_ANGLE)))
+        # Smooth sub-triangles share the lattice's vertices.
+        k_idx, s_idx = np.nonzero(~jump)
+        positions.append(p.reshape(-1, 3))
+        normals.append(n.reshape(-1, 3))
+        if uv is not None:
+            uvs.append(uv.reshape(-1, 2))
+        faces.append(base + k_idx[:, None] * m + sub[s_idx])
+        base += len(f) * m
+        # Jump sub-triangles: three quads (two triangles each), a corner's normal on each.
+        k_idx, s_idx = np.nonzero(jump)
+        if len(k_idx):
+            c3 = sp[k_idx, s_idx]  # (J, 3, 3) positions
+            n3 = sn[k_idx, s_idx]
+            u3 = uv[k_idx][np.arange(len(k_idx))[:, None], sub[s_idx]] if uv is not None else None
+            centre = c3.mean(axis=1)
+            for c in range(3):
+                a, d = (c + 1) % 3, (c + 2) % 3
+                quad = [c3[:, c], 0.5 * (c3[:, c] + c3[:, a]), centre, 0.5 * (c3[:, c] + c3[:, d])]
+                positions.append(np.stack(quad, 1).reshape(-1, 3))
+                normals.append(np.repeat(n3[:, c], 4, axis=0))
+                if u3 is not None:
+                    uc = u3.mean(axis=1)
+                    uq = [u3[:, c], 0.5 * (u3[:, c] + u3[:, a]), uc, 0.5 * (u3[:, c] + u3[:, d])]
+                    uvs.append(np.stack(uq, 1).reshape(-1, 2))
+                q = base + 4 * np.arange(len(k_idx))[:, None]
+                faces.append(np.concatenate([q + [0, 1, 2], q + [0, 2, 3]]))
+                base += 4 * len(k_idx)
+    uv_out = np.concatenate(uvs) if data.uvs is not None else None
+    faces_out = np.concatenate(faces).astype(np.int64)
+    # Vertices only the cut faces used are dropped (glTF writers drop them anyway).
+    used, faces_out = np.unique(faces_out, return_inverse=True)
+    return MeshData(np.concatenate(positions)[used], faces_out.reshape(-1, 3),
+                    np.concatenate(normals)[used], None,
+                    None if uv_out is None else uv_out[used], data.world_positions,
+                    data.world_normals, data.world_own_normals, data.world_attribute)
 
 
 # ----------------------------------------------------------------------------- meshes
@@ -196,6 +278,8 @@ def export_mesh(session, shape: str | None, path: str | os.PathLike, *,
         raise ShadeEditError(f"normals must be 'edited' or 'own', got {normals!r}")
     out = check_output(path, kinds=MESH_EXTENSIONS)
     data = mesh_data(session, shape)
+    if normals == "edited":
+        data = refined(data)  # faces with finer lattices: cut into their sub-triangles
     n = data.normals if normals == "edited" else data.own_normals
     if n is None:
         raise ShadeEditError("the shape has no normals of its own (flat-shaded)")
@@ -325,9 +409,19 @@ def normal_map(session, shape: str | None = None, size=1024, fill: bool = True
     dpdu = _dp_du(p, data.uvs, f)[face]
     s = _normalize(dpdu - n * np.einsum("ij,ij->i", n, dpdu)[:, None])
     t = np.cross(n, s)
-    # Exactly what the BSDF interpolates (a zero blend: it keeps the shape's own normal).
+    # Exactly what the BSDF interpolates (a zero blend: it keeps the shape's own normal),
+    # and its lattices where faces have them.
     edited = np.einsum("ij,ijk->ik", bary, data.world_attribute[f[face]])
     edited = np.where((np.linalg.norm(edited, axis=1) > 0)[:, None], _normalize(edited), n)
+    lattice = data.lattice
+    if lattice is not None and len(lattice):
+        from .edits.lattice import sample_at
+
+        fine = np.flatnonzero(np.isin(face, lattice.faces))
+        if len(fine):
+            _, n_obj = sample_at(lattice, face[fine], bary[fine], data.edge[face[fine]])
+            m = session.editable(shape)
+            edited[fine] = _normalize(n_obj @ np.linalg.inv(m.to_world[:3, :3]))
     local = _normalize(np.stack([np.einsum("ij,ij->i", edited, v) for v in (s, t, n)], 1))
     out = np.zeros((height * width, 3))
     out[:, 2] = 1.0

@@ -23,9 +23,18 @@ from .errors import ShadeEditError
 #: Mesh attributes holding, per vertex, the looked-up normal and position (world space).
 NORMAL_ATTRIBUTE = "vertex_shadeedit_normal"
 POSITION_ATTRIBUTE = "vertex_shadeedit_position"
-#: Face attribute, 1 where an edit moved any of the triangle's vertices: the BSDF reads the
-#: two vertex attributes only there (an unedited triangle shows exactly its own shading).
+#: Face attribute: 0 on a triangle no edit touches (it shows exactly its own shading), 1 where
+#: the two vertex attributes are interpolated across it, and 2 + k where the lookup comes from
+#: the k-th sample lattice of the material's tables (:meth:`ShadeEditBSDF.set_lattices`).
 EDITED_ATTRIBUTE = "face_shadeedit_edited"
+#: Floats per lattice record: resolution R, first sample, squared jump threshold, then the
+#: world-space corner v0 and the two dual edge vectors g1, g2 (b1 = g1 . (p - v0)).
+LATTICE_RECORD = 12
+#: Floats per lattice sample: the looked-up world normal (unit) and world position.
+LATTICE_SAMPLE = 6
+#: Sample normals less alike than this (cosine) meet at a crease: the nearest one is shown
+#: (:data:`mi_shadeedit.edits.lattice.JUMP_ANGLE`, 20 degrees).
+JUMP_COS = 0.9396926207859084
 NORMALIZATIONS = ("paper", "energy")
 #: Where the view direction of equation (3) starts: the looked-up position (the paper's) or
 #: the true surface point.
@@ -142,6 +151,7 @@ def _define_class():
                 dr.make_opaque(getattr(self, name))
             #: Per-shading-point lookups for shapes without vertices (set by the Session).
             self.analytic: list = []
+            self.set_lattices(np.zeros((0, LATTICE_RECORD)), np.zeros((0, LATTICE_SAMPLE)))
             self.m_components = [
                 mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide,
                 mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide,
@@ -160,15 +170,22 @@ def _define_class():
             flag = si.shape.eval_attribute_1(EDITED_ATTRIBUTE, si, flagged)
             edited &= ~flagged | (flag > 0)
 
-            def looked_up(si, edited):
-                n = mi.Vector3f(si.shape.eval_attribute_3(NORMAL_ATTRIBUTE, si, edited))
-                p = mi.Point3f(si.shape.eval_attribute_3(POSITION_ATTRIBUTE, si, edited))
-                return n, p
+            refined = edited & flagged & (flag > 1.5)
+
+            def looked_up(si, edited, refined):
+                vertex = edited & ~refined
+                n = mi.Vector3f(si.shape.eval_attribute_3(NORMAL_ATTRIBUTE, si, vertex))
+                p = mi.Point3f(si.shape.eval_attribute_3(POSITION_ATTRIBUTE, si, vertex))
+                n_l, p_l = dr.if_stmt(
+                    args=(si, flag, refined), cond=refined, true_fn=self._lattice_lookup,
+                    false_fn=lambda si, flag, refined: (mi.Vector3f(0), mi.Point3f(0)),
+                    label="shadeedit_lattice")
+                return dr.select(refined, n_l, n), dr.select(refined, p_l, p)
 
             # Packets on unedited triangles skip the six interpolated reads altogether.
             n_world, p_world = dr.if_stmt(
-                args=(si, edited), cond=edited, true_fn=looked_up,
-                false_fn=lambda si, edited: (mi.Vector3f(0), mi.Point3f(si.p)),
+                args=(si, edited, refined), cond=edited, true_fn=looked_up,
+                false_fn=lambda si, edited, refined: (mi.Vector3f(0), mi.Point3f(si.p)),
                 label="shadeedit_lookup")
             for entry in self.analytic:
                 on, n_a, p_a = entry.lookup(si, active)
@@ -185,6 +202,75 @@ def _define_class():
             edited &= dr.squared_norm(to_eye) > 0
             wi = dr.select(edited, si.to_local(dr.normalize(to_eye)), si.wi)
             return n, wi
+
+        def set_lattices(self, records: np.ndarray, samples: np.ndarray) -> None:
+            """The sample lattices of every shape using this material (the Session's).
+
+            ``records``: ``(K, LATTICE_RECORD)``; ``samples``: ``(S, LATTICE_SAMPLE)``. A
+            triangle whose face flag is 2 + k reads record k.
+            """
+            records = np.asarray(records, np.float32).reshape(-1, LATTICE_RECORD)
+            samples = np.asarray(samples, np.float32).reshape(-1, LATTICE_SAMPLE)
+            # Never empty, and never all equal (Dr.Jit would make a constant of it).
+            pad = np.arange(1, LATTICE_RECORD + 1, dtype=np.float32)[None]
+            self._records = mi.Float(np.concatenate([records, pad]).ravel())
+            self._samples = mi.Float(np.concatenate([samples, pad[:, :LATTICE_SAMPLE]]).ravel())
+
+        def _lattice_lookup(self, si, flag, active):
+            """The looked-up world normal and position from the triangle's sample lattice.
+
+            The point's barycentrics from the record's dual edges, its sub-triangle and
+            weights (:func:`mi_shadeedit.edits.lattice.locate`), three samples blended, or
+            the nearest of them where they lie further apart than the record's jump
+            threshold (:mod:`mi_shadeedit.edits.lattice`).
+            """
+            rec = mi.UInt32(dr.maximum(flag - 2, 0)) * LATTICE_RECORD
+
+            def field(i):
+                return dr.gather(mi.Float, self._records, rec + i, active)
+
+            res, first, jump2 = field(0), mi.UInt32(field(1)), field(2)
+            v0 = mi.Point3f(field(3), field(4), field(5))
+            g1 = mi.Vector3f(field(6), field(7), field(8))
+            g2 = mi.Vector3f(field(9), field(10), field(11))
+            d = si.p - v0
+            b1 = dr.clip(dr.dot(g1, d), 0, 1)
+            b2 = dr.clip(dr.dot(g2, d), 0, 1)
+            s1, s2 = b1 * res, b2 * res
+            r = mi.Int32(res)
+            i = dr.clip(mi.Int32(dr.floor(s1)), 0, r - 1)
+            j = dr.clip(mi.Int32(dr.floor(s2)), 0, r - 1)
+            i = dr.select(i + j > r - 1, dr.maximum(r - 1 - j, 0), i)
+            f1, f2 = s1 - mi.Float(i), s2 - mi.Float(j)
+            upper = f1 + f2 > 1
+
+            def at(i, j):
+                return mi.UInt32(j * (r + 1) - (j * (j - 1)) // 2 + i)
+
+            c0 = dr.select(upper, at(i + 1, j + 1), at(i, j))
+            c1 = dr.select(upper, at(i, j + 1), at(i + 1, j))
+            c2 = dr.select(upper, at(i + 1, j), at(i, j + 1))
+            w0 = dr.clip(dr.select(upper, f1 + f2 - 1, 1 - f1 - f2), 0, 1)
+            w1 = dr.clip(dr.select(upper, 1 - f1, f1), 0, 1)
+            w2 = dr.clip(dr.select(upper, 1 - f2, f2), 0, 1)
+
+            def sample(c):
+                base = (first + c) * LATTICE_SAMPLE
+                v = [dr.gather(mi.Float, self._samples, base + k, active) for k in range(6)]
+                return mi.Vector3f(v[0], v[1], v[2]), mi.Point3f(v[3], v[4], v[5])
+
+            (n0, p0), (n1, p1), (n2, p2) = sample(c0), sample(c1), sample(c2)
+            spread = dr.maximum(dr.maximum(dr.squared_norm(p1 - p0), dr.squared_norm(p2 - p1)),
+                                dr.squared_norm(p0 - p2))
+            agree = dr.minimum(dr.minimum(dr.dot(n0, n1), dr.dot(n1, n2)), dr.dot(n2, n0))
+            jump = (spread > jump2) | (agree < JUMP_COS)
+            n = w0 * n0 + w1 * n1 + w2 * n2
+            p = w0 * p0 + w1 * p1 + w2 * p2
+            near0 = (w0 >= w1) & (w0 >= w2)
+            near1 = ~near0 & (w1 >= w2)
+            n_near = dr.select(near0, n0, dr.select(near1, n1, n2))
+            p_near = dr.select(near0, p0, dr.select(near1, p1, p2))
+            return dr.select(jump, n_near, n), dr.select(jump, p_near, p)
 
         def _above(self, si, wo):
             """Both directions above the true surface (the light geometry is not edited)."""

@@ -10,6 +10,7 @@ loaded mesh itself, so any mesh file (OBJ, PLY, serialized) is editable. Mitsuba
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 
 import mitsuba as mi
 import numpy as np
@@ -17,6 +18,7 @@ import numpy as np
 from .bsdf import EDITED_ATTRIBUTE, NORMAL_ATTRIBUTE, POSITION_ATTRIBUTE
 from .edits import Drag, Edits, LookupField
 from .edits.evaluate import changed_rows
+from .edits.lattice import Lattice
 from .errors import ShadeEditError
 from .geometry import Sphere, Surface, SurfacePoints
 from .loading import ShapeInfo
@@ -58,18 +60,26 @@ def file_has_normals(filename) -> bool | None:
     return None
 
 
-def welded_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals of the mesh with coincident vertices welded.
+def seam_welded_normals(world: np.ndarray, faces: np.ndarray, normals: np.ndarray
+                        ) -> np.ndarray:
+    """Mitsuba's vertex normals, with the copies of a vertex split at a UV seam sharing one.
 
     Mitsuba computes the normals of a mesh whose file has none *after* splitting vertices at
     UV seams, so the two copies of a seam vertex get different normals (up to 45 degrees
-    apart on Spot): a visible line. Welding first gives both copies the same normal.
+    apart on Spot): a visible line. Their normal becomes the angle-weighted one (Mitsuba's
+    own rule) over all the faces at that position; every other vertex keeps Mitsuba's
+    normal bit for bit.
     """
-    from .geometry.mesh import area_weighted_normals
+    from .geometry.topology import angle_weighted_normals, weld
 
-    unique, weld = np.unique(positions, axis=0, return_inverse=True)
-    weld = weld.ravel()
-    return area_weighted_normals(unique, weld[faces])[weld]
+    unique, index = weld(world)
+    copies = np.bincount(index, minlength=len(unique))
+    seam = copies[index] > 1
+    out = np.array(normals, np.float64)
+    if seam.any():
+        welded = angle_weighted_normals(unique, index[faces])
+        out[seam] = welded[index[seam]]
+    return out
 
 
 def _transform(m: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -134,16 +144,31 @@ class EditableShape:
     def to_object_point(self, p_world) -> np.ndarray:
         return _transform(self.to_object, np.asarray(p_world, np.float64).reshape(-1, 3))[0]
 
-    def snap(self, drag: Drag) -> Drag:
-        """``drag`` with its points snapped onto this shape's surface (checked)."""
-        return drag.on(self.surface)
+    def snap(self, edit):
+        """``edit`` with its points snapped onto this shape's surface (checked)."""
+        return edit.on(self.surface)
 
-    def snap_all(self, drags, numbers=None) -> list[Drag]:
-        """:meth:`snap` for many drags in one query (errors say "edit N", N from
+    def snap_all(self, edits, numbers=None) -> list:
+        """:meth:`snap` for many edits in one query (errors say "edit N", N from
         ``numbers``)."""
-        from .edits.drag import snap_all
+        from .edits import snap_edits
 
-        return snap_all(drags, self.surface, numbers)
+        return snap_edits(edits, self.surface, numbers)
+
+    def make_drag(self, source, target, **kernel_args) -> Drag:
+        """A drag on this shape, snapped; its default radius is three times its length along
+        the surface (on a sphere, in space)."""
+        from .edits.drag import DEFAULT_RADIUS_FACTOR
+
+        a, b = Drag(source, target).on(self.surface).points()
+        if kernel_args.get("radius") is None:
+            length = self.surface.drag_length(a, b)
+            if not np.isfinite(length):
+                raise ShadeEditError(
+                    f"shape {self.id!r}: the drag's target is on another part of the mesh than"
+                    " its source (an edit moves shading along the surface)")
+            kernel_args["radius"] = DEFAULT_RADIUS_FACTOR * length or 1e-6 * self.surface.size
+        return Drag(a, b, **kernel_args)
 
     def apply(self, params) -> None:
         """Write the data of the current edit stack into the scene parameters."""
@@ -174,15 +199,18 @@ class EditableMesh(EditableShape):
         self.loaded_normals = None if n_world is None else n_world.astype(np.float32)
         if (n_world is not None and "filename" in info.props and len(self.faces)
                 and file_has_normals(info.props["filename"]) is False
-                and np.isfinite(self.rest).all()):
-            # Mitsuba computed these normals on the seam-split mesh: weld, and shade with
-            # the welded ones from the start, edited or not. The mesh's own normals (its
-            # shading frame, the hemisphere tests) become the welded ones too.
-            self.rest_normals = welded_normals(self.rest, self.faces)
-            n_weld = _normalize(self.rest_normals @ self._normal_to_world).astype(np.float32)
-            params[self.key_normal] = mi.Float(n_weld.ravel())
-            params[f"{prefix}vertex_normals"] = mi.Float(n_weld.ravel())
-            params.update()
+                and np.isfinite(world).all()):
+            # Mitsuba computed these normals on the seam-split mesh: weld the seam copies, and
+            # shade with that from the start, edited or not. The mesh's own normals (its
+            # shading frame, the hemisphere tests) become those too.
+            welded = seam_welded_normals(world, self.faces, n_world)
+            if not np.array_equal(welded, n_world):
+                n_weld = _normalize(welded).astype(np.float32)
+                params[self.key_normal] = mi.Float(n_weld.ravel())
+                params[f"{prefix}vertex_normals"] = mi.Float(n_weld.ravel())
+                params.update()
+                n_world = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
+                self.rest_normals = _normalize(n_world @ self.to_world[:3, :3])
         # The attributes as added (the shape's own values): unmoved vertices keep them bit
         # for bit, so undoing every edit restores the unedited image exactly.
         self._own_normal = np.array(params[self.key_normal], np.float32).reshape(-1, 3)
@@ -194,6 +222,19 @@ class EditableMesh(EditableShape):
         # rewrites only the rows that changed.
         self._last = None  # the LookupField state written last
         self._world: tuple[np.ndarray, np.ndarray] | None = None
+        #: The sample lattices of the stack shown (object space), and recent stacks' ones.
+        self.lattice = Lattice.empty()
+        self._lattice_key: tuple = ()
+        self._lattices: OrderedDict[tuple, Lattice] = OrderedDict({(): self.lattice})
+        #: Faces that show the vertex attributes instead of their lattice (a drag moving).
+        self._fallback = np.zeros(0, np.int64)
+        #: Where this mesh's records start in its material's table (set by the Session).
+        self.record_base = 0
+        #: Whether the lattice changed since the Session last built the material's tables.
+        self.lattice_changed = False
+        self._world_positions = world
+        self._face_moved = np.zeros(len(self.faces), bool)
+        self._vertex_faces = None
 
     def _prefix(self, params) -> str:
         for key in params.keys():
@@ -243,12 +284,14 @@ class EditableMesh(EditableShape):
             self._field = LookupField(surface, rest, self.rest_normals)
         return self._field
 
-    def apply(self, params) -> None:
-        key = (self.edits.mode, *self.edits.drags)
+    def apply(self, params, exact: bool = True) -> bool:
+        """Write the lookup of the current stack; returns whether anything changed (fast:
+        the faces the newest edit reaches may show their corners' interpolation)."""
+        key = (self.edits.mode, *self.edits.drags, exact)
         if key == self._written:
-            return
-        state = self.field.state(self.edits.drags, self.edits.mode)
-        p, n = state.points.p, state.normals
+            return False
+        state = self.field.state(self.edits.drags, self.edits.mode, exact)
+        p, n = state.p, state.n
         rest = self.field.rest.p
         if self._last is None:
             self._last = self.field.state((), self.edits.mode)
@@ -258,7 +301,7 @@ class EditableMesh(EditableShape):
         # vertices either move reached), else by comparing every row.
         rows = changed_rows(self._last, state)
         if rows is None:
-            last_p, last_n = self._last.points.p, self._last.normals
+            last_p, last_n = self._last.p, self._last.n
             rows = np.flatnonzero(np.any(p != last_p, axis=1) | np.any(n != last_n, axis=1))
         p_world, n_world = self._world
         if len(rows):
@@ -271,12 +314,109 @@ class EditableMesh(EditableShape):
                                      self._own_normal[rows])
             params[self.key_normal] = mi.Float(n_world.ravel())
             params[self.key_position] = mi.Float(p_world.ravel())
-            if not np.array_equal(moved, self._moved[rows]):
-                self._moved[rows] = moved
-                edited = self._moved[self.faces].any(axis=1)
-                params[self.key_edited] = mi.Float(edited.astype(np.float32))
+            changed = rows[moved != self._moved[rows]]
+            self._moved[rows] = moved
+            if len(changed):
+                faces = self._faces_of(changed)
+                self._face_moved[faces] = self._moved[self.faces[faces]].any(axis=1)
         self._last = state
         self._written = key
+        lattice, fallback = self.lattice, len(self._fallback)
+        self._apply_lattice(state, exact)
+        return (bool(len(rows)) or self.lattice is not lattice
+                or len(self._fallback) != fallback)
+
+    # -------------------------------------------------------------- lattices
+    #: How many stacks keep their lattices (for undo, redo and a drag's base).
+    CACHED_LATTICES = 4
+    #: A drag in progress that reaches at most this many faces gets exact lattices at once.
+    SMALL_REACH = 64
+
+    def _faces_of(self, vertices: np.ndarray) -> np.ndarray:
+        """The faces using any of the mesh's own ``vertices``."""
+        if self._vertex_faces is None:
+            corner = self.faces.ravel()
+            order = np.argsort(corner, kind="stable")
+            self._vertex_faces = (order // 3,
+                                  np.searchsorted(corner[order], np.arange(len(self.rest) + 1)))
+        from .geometry.topology import _ranges
+
+        faces, start = self._vertex_faces
+        first = start[vertices]
+        mask = np.zeros(len(self.faces), bool)
+        mask[faces[_ranges(first, start[vertices + 1] - first)]] = True
+        return np.flatnonzero(mask)
+
+    def _faces_reached(self, edit) -> np.ndarray:
+        from .lattices import faces_reached
+
+        return faces_reached(self.surface, self.faces, self.rest, edit)
+
+    def _apply_lattice(self, state, exact: bool) -> None:
+        from .lattices import build
+
+        drags = self.edits.drags
+        if not drags:
+            self._set_lattice((), Lattice.empty(), np.zeros(0, np.int64))
+            return
+        key = state.key
+        cached = self._lattices.get(key)
+        if cached is not None and exact:
+            self._lattices.move_to_end(key)
+            self._set_lattice(key, cached, np.zeros(0, np.int64))
+            return
+        base = self._lattices.get(state.base_key) if state.base_key is not None else None
+        if base is not None:
+            if not exact:
+                # A drag moving: the faces at the vertices it moves show the vertex
+                # attributes until it rests, unless it reaches few.
+                moving = self._faces_of(state.reached) if state.reached is not None else \
+                    np.arange(len(self.faces))
+                if len(moving) > self.SMALL_REACH:
+                    self._set_lattice(state.base_key, base, moving)
+                    return
+            reached = self._faces_reached(drags[-1])
+            if not state.exact:
+                state = self.field.state(drags, self.edits.mode, exact=True)
+            fresh = build(self, drags, self.edits.mode, reached,
+                          state.p[self.faces[reached]], state.n[self.faces[reached]])
+            lattice = Lattice.merge(base.without(reached), fresh)
+        else:
+            if not exact:
+                self._set_lattice(self._lattice_key, self.lattice, np.arange(len(self.faces)))
+                return
+            if not state.exact:
+                state = self.field.state(drags, self.edits.mode, exact=True)
+            reached = np.unique(np.concatenate([self._faces_reached(e) for e in drags]))
+            lattice = build(self, drags, self.edits.mode, reached,
+                            state.p[self.faces[reached]], state.n[self.faces[reached]])
+        self._lattices[key] = lattice
+        while len(self._lattices) > self.CACHED_LATTICES:
+            oldest = next(k for k in self._lattices if k != ())  # the empty one always stays
+            del self._lattices[oldest]
+        self._set_lattice(key, lattice, np.zeros(0, np.int64))
+
+    def _set_lattice(self, key, lattice: Lattice, fallback: np.ndarray) -> None:
+        if lattice is not self.lattice:
+            self.lattice_changed = True
+        self.lattice, self._lattice_key, self._fallback = lattice, key, fallback
+
+    def lattice_tables(self, first_sample: int):
+        """This mesh's records and samples for its material's tables (world space)."""
+        from .lattices import records
+
+        return records(self.lattice, self._world_positions, self.faces, self.to_world,
+                       self._normal_to_world, first_sample)
+
+    def face_flags(self) -> np.ndarray:
+        """The face flags the material reads: 0 unedited, 1 the vertex attributes, 2 + k
+        the material's k-th lattice record."""
+        flags = self._face_moved.astype(np.float32)
+        if len(self.lattice):
+            flags[self.lattice.faces] = 2 + self.record_base + np.arange(len(self.lattice))
+        if len(self._fallback):
+            flags[self._fallback] = self._face_moved[self._fallback]
+        return flags
 
 
 class EditableSphere(EditableShape):

@@ -24,6 +24,7 @@ import mitsuba as mi
 import numpy as np
 
 from .errors import ShadeEditError
+from .meshfiles import checked_mesh_file
 
 
 @dataclass
@@ -81,7 +82,14 @@ def _name_shapes(state) -> dict[str, ShapeInfo]:
             if key in props:
                 extra[key] = props[key]
         if "filename" in props:  # resolved now, while the scene's folder is searched
-            extra["filename"] = str(mi.file_resolver().resolve(str(props["filename"])))
+            resolved = Path(str(mi.file_resolver().resolve(str(props["filename"]))))
+            if plugin in ("obj", "ply") and resolved.is_file():
+                # Mitsuba's loaders crash on bad indices: check (and fix OBJ's) first.
+                checked = checked_mesh_file(resolved)
+                if checked != resolved:
+                    props["filename"] = str(checked)
+                resolved = checked
+            extra["filename"] = str(resolved)
         infos[name] = ShapeInfo(name, plugin, m, extra)
     return infos
 

@@ -50,7 +50,53 @@ def cast(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, shapes) -> Hit:
     return Hit(None, np.array(si.p, np.float64).ravel(), o, d)
 
 
-def nearest_on_ray(hit: Hit, center: np.ndarray) -> np.ndarray:
-    """The point of the ray nearest ``center`` (a drag off its object goes there)."""
-    t = max(float(np.dot(center - hit.ray_origin, hit.ray_direction)), 0.0)
-    return hit.ray_origin + t * hit.ray_direction
+def _first_hits(scene: mi.Scene, sensor: mi.Sensor, px: np.ndarray, py: np.ndarray, shape):
+    """For film points (pixel units, x right, y down), whether each ray's first hit is
+    ``shape``, and the world hit points."""
+    w, h = (int(v) for v in sensor.film().crop_size())
+    position = mi.Point2f(((np.asarray(px, np.float64) + 0.5) / w).astype(np.float32),
+                          ((np.asarray(py, np.float64) + 0.5) / h).astype(np.float32))
+    n = len(px)
+    ray, _ = sensor.sample_ray(dr.zeros(mi.Float, n), dr.full(mi.Float, 0.5, n), position,
+                               dr.full(mi.Point2f, 0.5, n))
+    si = scene.ray_intersect(ray)
+    on = si.is_valid() & (si.shape == mi.ShapePtr(shape))
+    return np.array(on, bool), np.array(si.p, np.float64).T.reshape(n, 3)
+
+
+def nearest_on_screen(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, shape
+                      ) -> np.ndarray | None:
+    """The visible point of ``shape`` nearest the pixel (x, y) on screen (world space).
+
+    A drag that ends off its object goes there: for a pointer just past the silhouette, the
+    silhouette, never a point across the object. Pixel centres in growing windows around the
+    pointer find the nearest pixel that shows the shape; the silhouette between it and the
+    pointer is then found along that segment to 1/4096 of its length. None: the shape shows
+    nowhere in the image.
+    """
+    w, h = (int(v) for v in sensor.film().crop_size())
+    cx, cy = int(np.floor(x)), int(np.floor(y))
+    radius = 8
+    while True:
+        xs = np.arange(max(cx - radius, 0), min(cx + radius, w - 1) + 1)
+        ys = np.arange(max(cy - radius, 0), min(cy + radius, h - 1) + 1)
+        gx, gy = (g.ravel() for g in np.meshgrid(xs, ys))
+        if len(gx):
+            on, _ = _first_hits(scene, sensor, gx, gy, shape)
+            if on.any():
+                d2 = (gx - x) ** 2 + (gy - y) ** 2
+                best = np.flatnonzero(on)[np.argmin(d2[on])]
+                break
+        if radius >= max(w, h):
+            return None
+        radius *= 4
+    tx, ty = float(gx[best]), float(gy[best])
+    lo, hi = 0.0, 1.0  # the segment from the pointer (t = 0) to the pixel that hits (t = 1)
+    for _ in range(2):
+        t = np.linspace(lo, hi, 65)
+        on, points = _first_hits(scene, sensor, x + t * (tx - x), y + t * (ty - y), shape)
+        first = int(np.argmax(on)) if on.any() else len(t) - 1
+        lo, hi, point = t[max(first - 1, 0)], t[first], points[first]
+        if first == 0:
+            break
+    return point

@@ -23,7 +23,7 @@ from .edits import Drag, EditFile, Edits
 from .edits.evaluate import MODES
 from .errors import ShadeEditError
 from .loading import load_dict, load_scene
-from .picking import cast, nearest_on_ray
+from .picking import cast, nearest_on_screen
 from .values import mitsuba_message
 
 
@@ -57,24 +57,27 @@ class DragInProgress:
         target = tuple(float(v) for v in target)
         if np.linalg.norm(np.subtract(target, self.source)) == 0:
             return self.show(None)
-        return self.show(Drag(self.source, target, **self.kernel_args))
+        editable = self.session.shapes[self.shape]
+        return self.show(editable.make_drag(self.source, target, **self.kernel_args),
+                         snapped=True)
 
-    def show(self, edit) -> Drag | None:
+    def show(self, edit, snapped: bool = False) -> Drag | None:
         """Make ``edit`` (any kind; None: no edit) the one in progress; the scene shows it.
 
         The editor's operator gestures use this: the pointer sets a scale factor or an
-        angle, not a target.
+        angle, not a target. ``snapped``: its points are on the surface already.
         """
         if edit is None:
             self._withdraw()
         else:
-            edit = self.session.shapes[self.shape].snap(edit)
+            if not snapped:
+                edit = self.session.shapes[self.shape].snap(edit)
             if self.drag is None:
                 self._edits.drags.append(edit)  # provisional: redo stays until commit
             else:
                 self._edits.replace_newest(edit)
             self.drag = edit
-        self.session.apply(self.shape)
+        self.session.apply(self.shape, fast=True)
         return self.drag
 
     def _withdraw(self) -> None:
@@ -169,6 +172,8 @@ class Session:
         self._history: list[str] = []  # shape of each edit, oldest first (for undo)
         self._redo_history: list[str] = []
         self._in_progress: DragInProgress | None = None
+        self._fast = False  # a fast apply is on show (see settle)
+        self.last_changed = False
         if not self.scene.sensors():
             raise ShadeEditError(f"scene {path.name} has no sensor (camera) to render from")
         self.cameras = Cameras(self.scene.sensors()[0])
@@ -215,12 +220,61 @@ class Session:
         return self.editable().surface
 
     # ------------------------------------------------------------- edits
-    def apply(self, shape: str | None = None) -> None:
-        """Write the current edits of ``shape`` (default: every shape) into the scene."""
+    def apply(self, shape: str | None = None, fast: bool = False) -> None:
+        """Write the current edits of ``shape`` (default: every shape) into the scene.
+
+        ``fast`` (a drag in progress): the faces the newest edit reaches may show their
+        corners' lookup interpolated until an exact apply (every render makes one).
+        """
         targets = [self.shapes[shape]] if shape else list(self.shapes.values())
+        changed = False
         for editable in targets:
-            editable.apply(self.params)
+            if isinstance(editable, EditableMesh):
+                changed |= editable.apply(self.params, exact=not fast)
+            else:
+                editable.apply(self.params)
+                changed = True
+        #: Whether the last apply changed what the scene shows (a commit after fast moves
+        #: that brought the exact lattices: a progressive frame must start again).
+        self.last_changed = changed
+        self._write_lattices()
         self.params.update()
+        self._fast = fast or (self._fast and shape is not None)
+
+    @property
+    def unsettled(self) -> bool:
+        """Whether a fast apply is on show (see :meth:`settle`)."""
+        return self._fast
+
+    def settle(self) -> bool:
+        """Make what the scene shows exact after fast applies (a drag that moved: the
+        lattices of the faces it reaches); returns whether that changed anything. Every
+        render does this first; the editor does it when the pointer rests."""
+        if not self._fast:
+            return False
+        self.apply()
+        return self.last_changed
+
+    def _write_lattices(self) -> None:
+        """The materials' lattice tables (where a mesh's lattice changed) and face flags."""
+        meshes = [m for m in self.shapes.values() if isinstance(m, EditableMesh)]
+        materials: dict[int, list[EditableMesh]] = {}
+        for m in meshes:
+            materials.setdefault(id(m.shape.bsdf()), []).append(m)
+        for group in materials.values():
+            if any(m.lattice_changed for m in group):
+                records, samples, base = [], [], 0
+                for m in group:
+                    m.record_base = base
+                    rec, smp = m.lattice_tables(sum(len(x) for x in samples))
+                    records.append(rec)
+                    samples.append(smp)
+                    base += len(rec)
+                    m.lattice_changed = False
+                group[0].shape.bsdf().set_lattices(np.concatenate(records),
+                                                   np.concatenate(samples))
+            for m in group:
+                self.params[m.key_edited] = mi.Float(m.face_flags())
 
     def _push(self, shape: str, drag: Drag) -> None:
         for s in self.shapes.values():
@@ -239,7 +293,7 @@ class Session:
         """
         editable = self.editable(shape)
         kernel_args.setdefault("kernel", editable.edits.default_kernel)
-        drag = editable.snap(Drag(source, target, **kernel_args))
+        drag = editable.make_drag(source, target, **kernel_args)
         self._push(editable.id, drag)
         return drag
 
@@ -252,7 +306,7 @@ class Session:
         "radius": 0.8}`` (a ``"shape"`` in it names the shape when ``shape`` is None). Returns
         the record as pushed (its points snapped onto the surface).
         """
-        from .edits.drag import Edit, edit_from_dict
+        from .edits import Edit, edit_from_dict
 
         if isinstance(edit, dict):
             shape = shape or edit.get("shape")
@@ -277,14 +331,16 @@ class Session:
     def drag_pixels(self, start, end, resolution=None, sensor=None, **kernel_args) -> Drag:
         """Drag from pixel ``start`` to pixel ``end`` ((x, y), x right, y down).
 
-        The start must lie on an editable object; an end off that object drags to the object
-        point nearest its ray. Pixels are the scene camera's at ``resolution``, or
-        ``sensor``'s.
+        The start must lie on an editable object; an end off that object drags to the point
+        of it nearest the end on screen (past the silhouette: the silhouette). Pixels are the
+        scene camera's at ``resolution``, or ``sensor``'s.
         """
         a = self.pick(*start, resolution=resolution, sensor=sensor)
         if a is None:
             raise ShadeEditError(f"pixel {tuple(start)} is not on an editable object")
         b = self.pick(*end, resolution=resolution, nearest=True, sensor=sensor, shape=a.shape)
+        if b is None:
+            raise ShadeEditError(f"shape {a.shape!r} shows nowhere in the image")
         return self.drag(a.point, b.point, shape=a.shape, **kernel_args)
 
     def undo(self) -> Drag | None:
@@ -382,8 +438,8 @@ class Session:
         """The editable surface point under pixel (x, y), or None if there is none.
 
         With ``shape``, only that shape counts; with ``nearest`` too, a miss gives that
-        shape's point nearest the ray instead. The pixel is one of ``sensor`` (default: the
-        scene's camera at ``resolution``).
+        shape's visible point nearest the pixel on screen instead (None if it shows nowhere).
+        The pixel is one of ``sensor`` (default: the scene's camera at ``resolution``).
         """
         sensor = sensor or self.camera(resolution)
         candidates = [self.editable(shape)] if shape else list(self.shapes.values())
@@ -393,7 +449,9 @@ class Session:
             p_world = hit.point
         elif nearest and shape is not None:
             editable = candidates[0]
-            p_world = nearest_on_ray(hit, editable.bbox_center())
+            p_world = nearest_on_screen(self.scene, sensor, x, y, editable.shape)
+            if p_world is None:
+                return None
         else:
             return None
         p_obj = editable.to_object_point(p_world)
@@ -421,6 +479,7 @@ class Session:
         from .values import MAX_SPP, number
 
         back = None if background is None else check_background(background)
+        self.settle()
         if sensor is None:
             sensor = self.camera(resolution, alpha=back is not None)
         elif back is not None and sensor.film().base_channels_count() != 4:

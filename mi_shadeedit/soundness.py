@@ -242,6 +242,40 @@ class Report:
         return np.clip(image, 0, 1).astype(np.float32)
 
 
+def chart_folds(field, drags, faces: np.ndarray) -> np.ndarray:
+    """``(F,)`` bool: triangles that some edit of a sequential stack turns over in its chart.
+
+    L = W_1 o ... o W_n: the vertices go through W_n first, then the others; a triangle is
+    folded where any W_k maps it to a triangle of the opposite winding in W_k's chart (its
+    corners both before and after that step in the chart; triangles W_k does not move, or
+    that leave its chart, are not judged by it).
+    """
+    from .edits.evaluate import place, warp
+
+    surface = field.surface
+    points = field.rest
+    folded = np.zeros(len(faces), bool)
+
+    def area(c):
+        return ((c[:, 1, 0] - c[:, 0, 0]) * (c[:, 2, 1] - c[:, 0, 1])
+                - (c[:, 1, 1] - c[:, 0, 1]) * (c[:, 2, 0] - c[:, 0, 0]))
+
+    for edit in reversed(list(drags)):
+        chart = place(edit, surface).chart
+        moved = warp(edit, points, surface)
+        changed = np.any(moved.p != points.p, axis=1)
+        touched = np.flatnonzero(changed[faces].any(axis=1))
+        if len(touched):
+            corners = faces[touched].ravel()
+            before = chart.coords(points.take(corners)).reshape(-1, 3, 2)
+            after = chart.coords(moved.take(corners)).reshape(-1, 3, 2)
+            ok = np.isfinite(before).all(axis=(1, 2)) & np.isfinite(after).all(axis=(1, 2))
+            a0, a1 = area(before[ok]), area(after[ok])
+            folded[touched[ok]] |= (a0 * a1) < 0
+        points = moved
+    return folded
+
+
 def report(session, shape: str | None = None, drags=None, mode: str | None = None) -> Report:
     """The fold-over and stretch report of a mesh's lookup field.
 
@@ -270,6 +304,11 @@ def report(session, shape: str | None = None, drags=None, mode: str | None = Non
     rest_normals = fld.evaluate([], mode)[1]
     faces = editable.faces
     det, stretch, squash = triangle_jacobians(rest, rest_normals, looked, looked_normals, faces)
+    if hasattr(fld.surface, "topology") and mode == "sequential":
+        # On a mesh each edit moves points in its chart: folds are told there, edit by edit
+        # (the 3D measure is blind where a lookup straddles a crease).
+        flipped = chart_folds(fld, drags, faces)
+        det = np.where(flipped, -np.abs(det), np.abs(det))
     e1 = rest[faces[:, 1]] - rest[faces[:, 0]]
     e2 = rest[faces[:, 2]] - rest[faces[:, 0]]
     areas = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)

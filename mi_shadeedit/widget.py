@@ -615,6 +615,10 @@ class Editor(RemoteFrameBuffer):
         if self._sum_res != res or self._sum_spp == 0:
             self._sum, self._sum_spp, self._sum_res, self._frame = None, 0, res, None
         done = self._sum_spp
+        if done and self.session.unsettled and self.session.settle():
+            # The pointer rests: the exact lookup replaces the one shown while it moved.
+            self._sum, self._sum_spp, self._frame = None, 0, None
+            done = 0
         if done >= self.spp and self._frame is not None:
             self.frame_spp = done
             return self._frame
@@ -880,13 +884,17 @@ class Editor(RemoteFrameBuffer):
         elif kind == "pointer_up" and self._gesture:
             self._event_time = stamp
             self._pointer_move(event)
+            exact = False
             if self._drag is not None:
-                self._drag.commit()  # the scene stays as shown: refinement goes on
+                # The scene stays as shown, unless the drag's exact lookup differs from the
+                # one shown while it moved (its lattices): then the frame starts again.
+                self._drag.commit()
+                exact = self.session.last_changed
             self._gesture, self._drag = None, None
             self._share_cores(False)
             self._moved_at = -math.inf  # the pointer rests: refinement needs no wait
-            if self.drag_scale < 1:
-                self._changed()  # the frame at rest has another resolution
+            if self.drag_scale < 1 or exact:
+                self._changed()  # the frame at rest has another resolution or lookup
             elif self._sum_spp < self.spp:
                 self.request_draw()
         elif kind == "key_down":

@@ -34,7 +34,7 @@ import trimesh
 from conftest import ROOT
 
 import mi_shadeedit as se
-from mi_shadeedit.bake import export_mesh, export_normal_map, mesh_data, normal_map
+from mi_shadeedit.bake import export_mesh, export_normal_map, mesh_data, normal_map, refined
 from mi_shadeedit.geometry.generate import lumpy_sphere
 from mi_shadeedit.geometry.meshio import write_ply
 
@@ -147,7 +147,11 @@ def test_exported_mesh_loads_back_with_its_edited_normals(sessions, suffix):
     assert moved.sum() > 50  # the edit changed these normals
     path = export_mesh(s, "spot", sessions.folder / f"spot{suffix}")
     back = _trimesh_load(path)
-    assert np.array_equal(back.faces, m.faces)
+    # Faces with a lattice are written as their sub-triangles (their samples' normals);
+    # the rest as they are, first.
+    assert len(m.lattice) > 0
+    data = refined(data)
+    assert len(data.faces) > len(m.faces) and np.array_equal(back.faces, data.faces)
     assert np.abs(back.vertices - data.positions).max() < 1e-6
     assert np.abs(back.vertex_normals - data.normals).max() < 1e-6
     uv = np.asarray(back.visual.uv)

@@ -159,8 +159,9 @@ def test_a_pointer_that_rests_refines_with_the_button_down():
     assert e.get_frame() is not None and e.frame_spp == 1
     # The pointer moved just now: no refinement pass yet, the kernel stays free for the next.
     assert e.get_frame() is None and e.frame_spp == 1
-    frames = _frames_until_done(e)  # it rests
-    assert e.interacting and [spp for _, spp, _ in frames] == [2, 4]
+    frames = _frames_until_done(e)  # it rests: the exact lookup, then refined
+    assert e.interacting and [spp for _, spp, _ in frames] in ([2, 4], [1, 2, 4])
+    assert not e.session.unsettled
     assert len(e.session.edits) == 1
     e.handle_event(_event("pointer_up", 55.5, 50.5))  # release: nothing left to draw
     _rest(e)

@@ -1,9 +1,12 @@
 """Edits layer: edit records, kernels, composition, the host and Dr.Jit lookups, edit files.
 
-Imports point one way: geometry -> edits -> plugin -> session -> ui.
+Modules import one way: ``weights`` and ``base`` (the Edit interface) first, the kinds
+(``drag``, ``operators``) on them, then ``evaluate`` (which knows no kind), ``files`` and
+``stack``; ``analytic`` is the per-shading-point form for analytic shapes.
 """
 
-from .drag import DEFAULT_RADIUS_FACTOR, DISTANCES, EDIT_KINDS, SURFACE_TOLERANCE, Drag
+from .base import DISTANCES, EDIT_KINDS, SURFACE_TOLERANCE, Edit, edit_from_dict, snap_edits
+from .drag import DEFAULT_RADIUS_FACTOR, Drag
 from .evaluate import MODES, LookupField
 from .files import EDIT_FILE_VERSION, EditFile
 from .operators import OPERATORS, Operator, Rotate, Scale, Split, Square
@@ -20,6 +23,7 @@ __all__ = [
     "OPERATORS",
     "SURFACE_TOLERANCE",
     "Drag",
+    "Edit",
     "EditFile",
     "Edits",
     "LookupField",
@@ -28,7 +32,9 @@ __all__ = [
     "Scale",
     "Split",
     "Square",
+    "edit_from_dict",
     "inverse",
     "load_edits",
+    "snap_edits",
     "wendland",
 ]

@@ -18,7 +18,6 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .drag import DISTANCES, Drag
 from .weights import KERNELS, weight_dr
 
 #: The warp of a record, by its id: a drag's translation, or an operator's tangent map.
@@ -50,28 +49,26 @@ for _name, _type, _n in LAYOUT:
 
 
 def record(edit, surface=None) -> dict:
-    """The packed fields of one edit (an operator needs the ``surface`` for its frame).
+    """The packed fields of one edit (its kind gives its own: ``Edit.analytic_fields``).
 
     The reach is the squared radius, a few ulps generous, for ``wendland`` (the Euclidean
-    distance bounds the geodesic one, so it serves both) and +inf for ``inverse``.
+    distance bounds the great-circle one, so it serves both) and +inf for ``inverse``. The
+    distance id is 0 for a straight distance and 1 along the sphere (``surface`` and
+    ``geodesic`` are both the great circle there).
     """
     wendland = edit.kernel == "wendland"
     r2 = np.float32(edit.radius) ** 2 * np.float32(1 + 1e-5) if wendland else np.inf
-    out = {
+    distance = edit.distance or getattr(surface, "default_distance", "euclidean")
+    fields = dict(edit.analytic_fields(surface))
+    fields["warp"] = WARPS.index(fields["warp"])
+    return {
         "target": edit.center,
         "reach2": r2,
         "radius": edit.radius,
         "kernel": KERNELS.index(edit.kernel),
-        "distance": DISTANCES.index(edit.distance),
+        "distance": 0 if distance == "euclidean" else 1,
+        **fields,
     }
-    if isinstance(edit, Drag):
-        return {**out, "warp": WARPS.index("drag"), "source": edit.source}
-    if surface is None:
-        raise ValueError(f"packing a {edit.type} needs the surface (for its tangent frame)")
-    frame = edit.frame(surface)
-    return {**out, "warp": WARPS.index("tangent"), "normal": frame.n,
-            "axis": frame.e1 if frame.e1 is not None else (0.0, 0.0, 0.0),
-            "coefficients": edit.coefficients()}
 
 
 def pack(edits, surface=None) -> mi.Float:

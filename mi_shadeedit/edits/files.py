@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from ..errors import ShadeEditError
 from ..fileio import atomic_output
 from ..values import choice, read_json
-from .drag import Edit, edit_from_dict
+from .base import Edit, edit_from_dict
 from .evaluate import MODES
 
 EDIT_FILE_VERSION = 2
@@ -42,18 +42,16 @@ class EditFile:
         """The shapes named, in order of first appearance."""
         return list(dict.fromkeys(s for s, _ in self.entries))
 
-    def stack(self, shape: str | None = None):
-        """The :class:`~.stack.Edits` of one shape (None: the file must name at most one)."""
-        from .stack import Edits
-
+    def edits_of(self, shape: str | None = None) -> list[Edit]:
+        """The edits of one shape, in order (None: the file must name at most one shape)."""
         if shape is None:
             named = self.shapes
             if len(named) > 1:
                 raise ShadeEditError(
                     f"the edit file has edits for several shapes ({', '.join(map(str, named))});"
                     " name one")
-            return Edits([g for _, g in self.entries], self.mode)
-        return Edits([g for s, g in self.entries if s in (shape, None)], self.mode)
+            return [g for _, g in self.entries]
+        return [g for s, g in self.entries if s in (shape, None)]
 
     def to_dict(self) -> dict:
         edits = []

@@ -1,28 +1,28 @@
 r"""Highlight operators (Anjyo & Hiramitsu 2003; Anjyo et al. 2006) as lookup warps.
 
 Each operator is a backward lookup about a centre C on the surface, with a kernel and a radius
-like a drag's:
+like a drag's, in the chart of the surface around C (:mod:`.base`): with
+:math:`q = (a, b)` a point's chart coordinates along the chart's axes :math:`e_1, e_2`
+(C at the origin, :math:`e_2 = n \times e_1` turned counter-clockwise about the outward normal),
 
-.. math:: W(X) = \mathrm{proj}\big(X + w(d(X, C))\,(T(X) - X)\big)
+.. math:: W(X) = c^{-1}\big(q + w(d(X, C))\,(M(q) - q)\big)
 
 with X itself wherever the move is zero, so that beyond a ``wendland`` radius nothing changes
-bit for bit. T is the operator's *full* lookup, written in the tangent plane at C. With n the
-surface normal at C (``surface.normal(surface.project(C))``),
+bit for bit. M is the operator's *full* lookup in the tangent plane at C. On a mesh the chart
+is the surface's own (distances and directions along it), so every point moves along the
+surface; on the paper's sphere it is the tangent frame at C in space, ``(a, b, h)`` with the
+height h above the tangent plane kept, and :math:`c^{-1}` the radial projection: the old
+:math:`W(X) = \mathrm{proj}(X + w\,(T(X) - X))`. Operators with a ``direction`` d take
+:math:`e_1` along d projected into the tangent plane.
 
-.. math:: r = X - C, \qquad h = n \cdot r, \qquad q = r - h\,n \quad (\text{so } q \perp n),
+A lookup is *backward*: X shows what the unedited surface shows at M(q). To make the highlight
+*grow* by s, X looks up :math:`q / s`. Operators compose with drags in the same stack, in the
+order they were made (sequential and paper modes: :mod:`.evaluate`), and are evaluated per
+shading point on analytic shapes too (:mod:`.analytic`, from :meth:`Operator.coefficients`).
 
-and every operator keeps the height h and maps only the tangent offset q:
-:math:`T(X) = C + h\,n + M(q)`, so that :math:`T(X) - X = M(q) - q` lies in the tangent plane.
-Operators with a ``direction`` d use the tangent axes
-
-.. math:: e_1 = \frac{d - (d \cdot n)\,n}{\lVert d - (d \cdot n)\,n \rVert}, \qquad
-          e_2 = n \times e_1, \qquad a = e_1 \cdot q, \quad b = e_2 \cdot q.
-
-A lookup is *backward*: X shows what the unedited surface shows at T(X). To make the highlight
-*grow* by s, X looks up :math:`C + (X - C)/s`. Operators compose with drags in the same stack,
-in the order they were made (sequential and paper modes: :mod:`.evaluate`), and are evaluated
-per shading point on analytic shapes too (:mod:`.analytic`, from
-:meth:`Operator.coefficients`).
+Fold bounds (``wendland``, the chart distance): scale never folds for s >= 1 and not for
+s > 0.31; rotate folds from about |θ| = 130°; split keeps each side's orientation while
+δ/2 < r / 2.109 (it jumps at its dividing line by design); square never folds.
 """
 
 from __future__ import annotations
@@ -34,9 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ShadeEditError
-from ..geometry import Surface, SurfacePoints
+from ..geometry import Surface
 from ..values import choice, number, point3
-from .drag import DISTANCES, EDIT_KINDS, MAX_RADIUS, Drag, Edit, snap_points
+from .base import DISTANCES, MAX_RADIUS, Edit, register
 from .weights import KERNELS
 
 #: The largest scale factor, and its inverse the smallest (1/s stays finite in float32).
@@ -45,25 +45,23 @@ MAX_FACTOR = 1e6
 
 @dataclass(frozen=True)
 class TangentFrame:
-    """The tangent plane at an operator's centre: C, the normal n and (if any) e1, e2."""
+    """The tangent plane at an operator's centre in space: C, the normal n and (if any) e1, e2.
+
+    Used where the lookup runs per shading point on an analytic sphere (:mod:`.analytic`).
+    """
 
     c: np.ndarray
     n: np.ndarray
     e1: np.ndarray | None = None
     e2: np.ndarray | None = None
 
-    def offset(self, x: np.ndarray) -> np.ndarray:
-        r"""The tangent offsets ``(N, 3)``: :math:`q = r - (n \cdot r)\,n`, :math:`r = X - C`."""
-        r = x - self.c
-        return r - (r @ self.n)[:, None] * self.n
-
 
 class Operator(Edit):
-    """What the four operators share: a centre C, a radius, a kernel, a distance, and
-    ``step(X) = w(d(X, C)) (M(q) - q)`` from the operator's tangent map M.
+    """What the four operators share: a centre C, a radius, a kernel, a distance, and the
+    step ``M(q) - q`` from the operator's tangent map M.
 
     Subclasses are frozen dataclasses whose first field is ``center`` and that define
-    :meth:`tangent_map` and :meth:`coefficients`.
+    :meth:`tangent_map`, :meth:`max_step` and :meth:`coefficients`.
     """
 
     #: Whether the operator needs a ``direction`` for its tangent axes.
@@ -76,7 +74,8 @@ class Operator(Edit):
         set_(self, "radius", float(number(self.radius, f"{what} radius", lo=0, lo_open=True,
                                           hi=MAX_RADIUS)))
         set_(self, "kernel", choice(self.kernel, "kernel", KERNELS))
-        set_(self, "distance", choice(self.distance, "distance", DISTANCES))
+        if self.distance is not None:
+            set_(self, "distance", choice(self.distance, "distance", DISTANCES))
         if self.needs_axes:
             d = point3(self.direction, f"{what} direction")
             if not any(d):
@@ -88,6 +87,50 @@ class Operator(Edit):
         """Check and normalise the operator's own parameters."""
 
     # ------------------------------------------------------------ maths
+    @property
+    def origin(self):
+        """C: the operator works in the chart around its centre."""
+        return self.center
+
+    @property
+    def axis(self):
+        """The chart's first axis: ``direction`` (projected into the tangent plane)."""
+        return self.direction if self.needs_axes else None
+
+    def tangent_map(self, q: np.ndarray) -> np.ndarray:
+        """M(q): the tangent point ``(N, 2)`` that the tangent point ``q`` ``(N, 2)`` (its
+        coordinates ``(a, b)`` along e1, e2) looks up."""
+        raise NotImplementedError
+
+    def max_step(self) -> float:
+        """An upper bound of ``|M(q) - q|`` for ``|q| <`` radius."""
+        raise NotImplementedError
+
+    def step(self, coords: np.ndarray, center: np.ndarray) -> np.ndarray:
+        r""":math:`M(q) - q` with :math:`q` the first two chart coordinates (C's subtracted);
+        the others (a height above the tangent plane) are kept."""
+        coords = np.asarray(coords, np.float64)
+        q = coords[:, :2] - np.asarray(center, np.float64)[:2]
+        out = np.zeros_like(coords)
+        out[:, :2] = self.tangent_map(q) - q
+        return out
+
+    def reach(self, center: np.ndarray) -> float:
+        return float(np.linalg.norm(np.asarray(center)[:2])) + self.radius + self.max_step()
+
+    def step_bound(self, center: np.ndarray) -> float:
+        return self.max_step()
+
+    def coefficients(self) -> tuple[float, float, float, float]:
+        r"""(alpha, beta, gamma, sigma) with which every operator's M is one formula:
+
+        .. math:: M(q) = \big(\alpha + \sigma (\lVert q\rVert_\infty / \lVert q\rVert_2 - 1)\big)
+                  \,q + \beta\,(n \times q) - \gamma\,\mathrm{sgn}(e_1 \cdot q)\,e_1
+
+        (:mod:`.analytic` evaluates this form per shading point).
+        """
+        raise NotImplementedError
+
     def frame(self, surface: Surface) -> TangentFrame:
         """The tangent plane at C: n from ``surface.normal(surface.project(C))``, and e1, e2.
 
@@ -113,64 +156,37 @@ class Operator(Edit):
         e1 = t / length
         return TangentFrame(c, n, e1, np.cross(n, e1))
 
-    def tangent_map(self, q: np.ndarray, frame: TangentFrame) -> np.ndarray:
-        """M(q): the tangent offset that the offset ``q`` ``(N, 3)`` looks up."""
-        raise NotImplementedError
-
-    def coefficients(self) -> tuple[float, float, float, float]:
-        r"""(alpha, beta, gamma, sigma) with which every operator's M is one formula:
-
-        .. math:: M(q) = \big(\alpha + \sigma (\lVert q\rVert_\infty / \lVert q\rVert_2 - 1)\big)
-                  \,q + \beta\,(n \times q) - \gamma\,\mathrm{sgn}(e_1 \cdot q)\,e_1
-
-        (:mod:`.analytic` evaluates this form per shading point).
-        """
-        raise NotImplementedError
-
-    def step(self, points: SurfacePoints, surface: Surface) -> np.ndarray:
-        r""":math:`w(d(X, C))\,(T(X) - X) = w(d(X, C))\,(M(q) - q)`; zero where w is."""
-        w = self.weights(points, surface)
-        out = np.zeros_like(points.p)
-        near = np.flatnonzero(w)
-        if len(near):
-            frame = self.frame(surface)
-            q = frame.offset(points.p[near])
-            out[near] = w[near, None] * (self.tangent_map(q, frame) - q)
-        return out
-
-    def lookup_target(self, x, surface: Surface) -> np.ndarray:
-        """T(X) for ``(N, 3)`` points: the full lookup, before the kernel and the projection."""
-        x = np.asarray(x, np.float64).reshape(-1, 3)
-        frame = self.frame(surface)
-        q = frame.offset(x)
-        return x + self.tangent_map(q, frame) - q
-
     # ------------------------------------------------------------ surface
-    def on(self, surface: Surface) -> Operator:
-        """This operator with its centre snapped onto ``surface`` (like :meth:`Drag.on`).
+    def points(self):
+        return [self.center]
 
-        Raises
-        ------
-        ShadeEditError
-            If C lies farther than ``SURFACE_TOLERANCE * surface.size`` from the surface, or
-            ``direction`` is along the normal there.
-        """
-        (c,) = snap_points([self.center], surface, (f"{self.type} center",))
-        snapped = self if np.array_equal(c, self.center) else self.replace(
-            center=tuple(float(v) for v in c))
-        snapped.frame(surface)  # a direction along the normal fails here, not at render
-        return snapped
+    def point_names(self):
+        return [f"{self.type} center"]
+
+    def with_points(self, points) -> Operator:
+        (c,) = points
+        return self.replace(center=tuple(float(v) for v in c))
+
+    def check_on(self, surface: Surface) -> None:
+        """A ``direction`` along the normal at C fails here, not at render time."""
+        self.frame(surface)
 
     def replace(self, **changes) -> Operator:
         """A copy with some fields changed (checked again)."""
         return dataclasses.replace(self, **changes)
+
+    def analytic_fields(self, surface: Surface) -> dict:
+        frame = self.frame(surface)
+        return {"warp": "tangent", "normal": frame.n,
+                "axis": frame.e1 if frame.e1 is not None else (0.0, 0.0, 0.0),
+                "coefficients": self.coefficients()}
 
     # ------------------------------------------------------------ files
     def to_dict(self) -> dict:
         d = {"type": self.type}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name == "distance" and value == "euclidean":
+            if f.name == "distance" and value is None:
                 continue
             d[f.name] = list(value) if isinstance(value, tuple) else value
         return d
@@ -217,7 +233,7 @@ class Scale(Operator):
     factor: float
     radius: float
     kernel: str = "wendland"
-    distance: str = "euclidean"
+    distance: str | None = None
 
     type = "scale"
 
@@ -225,9 +241,12 @@ class Scale(Operator):
         s = number(self.factor, "scale factor", lo=1 / MAX_FACTOR, hi=MAX_FACTOR)
         object.__setattr__(self, "factor", float(s))
 
-    def tangent_map(self, q, frame):
+    def tangent_map(self, q):
         """M(q) = q / s."""
         return q / self.factor
+
+    def max_step(self):
+        return self.radius * abs(1 - 1 / self.factor)
 
     def coefficients(self):
         return (1.0 / self.factor, 0.0, 0.0, 0.0)
@@ -263,7 +282,7 @@ class Rotate(Operator):
     angle: float
     radius: float
     kernel: str = "wendland"
-    distance: str = "euclidean"
+    distance: str | None = None
 
     type = "rotate"
 
@@ -271,10 +290,14 @@ class Rotate(Operator):
         a = number(self.angle, "rotate angle (degrees)", lo=-360, hi=360)
         object.__setattr__(self, "angle", float(a))
 
-    def tangent_map(self, q, frame):
-        r"""M(q) = cos θ q - sin θ (n × q)."""
+    def tangent_map(self, q):
+        r"""M(q) = cos θ q - sin θ (n × q); n × (a, b) = (-b, a)."""
         theta = math.radians(self.angle)
-        return math.cos(theta) * q - math.sin(theta) * np.cross(frame.n, q)
+        c, s = math.cos(theta), math.sin(theta)
+        return np.stack([c * q[:, 0] + s * q[:, 1], c * q[:, 1] - s * q[:, 0]], 1)
+
+    def max_step(self):
+        return 2 * self.radius * abs(math.sin(math.radians(self.angle) / 2))
 
     def coefficients(self):
         theta = math.radians(self.angle)
@@ -317,7 +340,7 @@ class Split(Operator):
     separation: float
     radius: float
     kernel: str = "wendland"
-    distance: str = "euclidean"
+    distance: str | None = None
 
     type = "split"
     needs_axes = True
@@ -326,10 +349,14 @@ class Split(Operator):
         d = number(self.separation, "split separation", lo=0, lo_open=True, hi=MAX_RADIUS)
         object.__setattr__(self, "separation", float(d))
 
-    def tangent_map(self, q, frame):
+    def tangent_map(self, q):
         r"""M(q) = q - (δ/2) sgn(e1 · q) e1."""
-        a = q @ frame.e1
-        return q - (0.5 * self.separation) * np.sign(a)[:, None] * frame.e1
+        out = np.array(q, np.float64)
+        out[:, 0] -= 0.5 * self.separation * np.sign(q[:, 0])
+        return out
+
+    def max_step(self):
+        return 0.5 * self.separation
 
     def coefficients(self):
         return (1.0, 0.0, 0.5 * self.separation, 0.0)
@@ -368,7 +395,7 @@ class Square(Operator):
     radius: float
     strength: float = 1.0
     kernel: str = "wendland"
-    distance: str = "euclidean"
+    distance: str | None = None
 
     type = "square"
     needs_axes = True
@@ -377,13 +404,16 @@ class Square(Operator):
         s = number(self.strength, "square strength", lo=0, hi=1)
         object.__setattr__(self, "strength", float(s))
 
-    def tangent_map(self, q, frame):
+    def tangent_map(self, q):
         r"""M(q) = (1 + σ (‖q‖∞ / ‖q‖₂ - 1)) q."""
-        a, b = q @ frame.e1, q @ frame.e2
-        l2 = np.linalg.norm(q, axis=1)
+        a, b = q[:, 0], q[:, 1]
+        l2 = np.hypot(a, b)
         linf = np.maximum(np.abs(a), np.abs(b))
         ratio = np.divide(linf, l2, out=np.ones_like(l2), where=l2 > 0)
         return (1 + self.strength * (ratio - 1))[:, None] * q
+
+    def max_step(self):
+        return self.radius * self.strength * (1 - 1 / math.sqrt(2))
 
     def coefficients(self):
         return (1.0, 0.0, 0.0, self.strength)
@@ -391,27 +421,5 @@ class Square(Operator):
 
 #: The operator kinds by their ``type`` in edit files.
 OPERATORS: dict[str, type[Operator]] = {k.type: k for k in (Scale, Rotate, Split, Square)}
-EDIT_KINDS.update(OPERATORS)
-
-
-def snap_edits(edits, surface: Surface, numbers=None) -> list:
-    """Every edit snapped onto ``surface``: the drags in one query, operators by their ``on``.
-
-    Errors name an edit "edit N", N from ``numbers`` (default: its position, from 1).
-    """
-    from .drag import snap_all
-
-    edits = list(edits)
-    numbers = list(numbers) if numbers is not None else list(range(1, len(edits) + 1))
-    out = list(edits)
-    drags = [i for i, g in enumerate(edits) if isinstance(g, Drag)]
-    for i, g in zip(drags, snap_all([edits[i] for i in drags], surface,
-                                    [numbers[i] for i in drags]), strict=True):
-        out[i] = g
-    for i, g in enumerate(edits):
-        if not isinstance(g, Drag):
-            try:
-                out[i] = g.on(surface)
-            except ShadeEditError as e:
-                raise ShadeEditError(f"edit {numbers[i]}: {e}") from None
-    return out
+for _kind in OPERATORS.values():
+    register(_kind)

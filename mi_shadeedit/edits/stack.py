@@ -8,8 +8,9 @@ import numpy as np
 
 from ..errors import ShadeEditError
 from ..geometry import Sphere, Surface, SurfacePoints
-from .drag import Edit
-from .evaluate import MODES, lookup_paper, lookup_sequential
+from .base import Edit, edit_from_dict
+from .evaluate import MODES, lookup
+from .files import EditFile
 
 
 @dataclass
@@ -32,8 +33,6 @@ class Edits:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ShadeEditError(f"unknown edit mode {self.mode!r}; use one of {', '.join(MODES)}")
-        from .drag import edit_from_dict
-
         self.drags = [g if isinstance(g, Edit) else edit_from_dict(g) for g in self.drags]
 
     def __len__(self) -> int:
@@ -93,12 +92,14 @@ class Edits:
         start = surface.project(pts)
         bad = ~np.isfinite(start.p).all(axis=1)
         if bad.any():
-            raise ShadeEditError(f"point {pts[bad][0].tolist()} has no nearest surface point")
+            where = [float(f"{v:.4g}") for v in pts[bad][0]]
+            raise ShadeEditError(
+                f"point {where} has no nearest point on {surface!r} (its centre, or too far"
+                " from it to project: more than 1e12 times its size)")
         # Points given on the surface stay exactly as given.
         on = np.linalg.norm(start.p - pts, axis=1) <= 1e-9 * surface.size
         start.p[on] = pts[on]
-        fn = lookup_sequential if self.mode == "sequential" else lookup_paper
-        return fn(self.drags, start, surface).p
+        return lookup(self.drags, start, surface, self.mode).p
 
     def lookup_dr(self, x, surface: Surface):
         """L(X) for Dr.Jit points on an analytic surface (see :mod:`.analytic`)."""
@@ -109,22 +110,21 @@ class Edits:
     # ----------------------------------------------------------------- files
     def to_dict(self, shape: str | None = None) -> dict:
         """The stack as an edit file dictionary (version 2; ``shape`` names its shape)."""
-        from .files import EditFile
-
         return EditFile(self.mode, [(shape, g) for g in self.drags]).to_dict()
 
     def save(self, path, shape: str | None = None) -> None:
         """Write the stack as an edit file, atomically."""
-        from .files import EditFile
-
         EditFile(self.mode, [(shape, g) for g in self.drags]).save(path)
+
+    @classmethod
+    def from_file(cls, file: EditFile, shape: str | None = None) -> Edits:
+        """The stack of one shape of an edit file (the only one when ``shape`` is None)."""
+        return cls(file.edits_of(shape), file.mode)
 
     @classmethod
     def load(cls, path, shape: str | None = None) -> Edits:
         """The stack of one shape from an edit file (the only one when ``shape`` is None)."""
-        from .files import EditFile
-
-        return EditFile.load(path).stack(shape)
+        return cls.from_file(EditFile.load(path), shape)
 
 
 def load_edits(path, shape: str | None = None) -> Edits:

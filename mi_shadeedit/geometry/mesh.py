@@ -36,7 +36,9 @@ from collections import OrderedDict
 import numpy as np
 
 from ..errors import ShadeEditError
+from .chart import MeshChart, build_chart
 from .surface import Surface, SurfacePoints
+from .topology import MeshTopology
 
 __all__ = [
     "MeshSurface",
@@ -45,6 +47,9 @@ __all__ = [
     "connected_components",
 ]
 
+#: Points farther than this many sizes from a mesh have no nearest point here (their
+#: products overflow float64): they come back as NaN, which callers report.
+MAX_RANGE = 1e12
 #: A triangle whose doubled area |ab x ac| is at most this times its longest edge squared
 #: (a height under 1e-12 of its length) is degenerate: left out of closest-point queries.
 DEGENERATE_RELATIVE_AREA = 1e-12
@@ -181,12 +186,15 @@ class _FcpwTree:
         import fcpw
 
         self._fcpw = fcpw
-        # float32: centre the mesh so that the rounding is relative to its size.
+        # float32, with fixed tolerances inside: centre the mesh and scale it to about 1, so
+        # that rounding is relative to its size at any size (1e-12 and 1e15 alike).
         self.centre = 0.5 * (positions.min(axis=0) + positions.max(axis=0))
+        extent = float(np.abs(positions - self.centre).max())
+        self.scale = 1.0 / extent if extent > 0 else 1.0
         scene = fcpw.scene_3D()
         scene.set_object_count(1)
         scene.set_object_vertices(
-            np.asfortranarray((positions - self.centre).astype(np.float32)), 0
+            np.asfortranarray(((positions - self.centre) * self.scale).astype(np.float32)), 0
         )
         scene.set_object_triangles(np.asfortranarray(triangles.astype(np.int32)), 0)
         scene.build(fcpw.aggregate_type.bvh_surface_area, True)
@@ -195,7 +203,7 @@ class _FcpwTree:
     def nearest(self, q: np.ndarray) -> np.ndarray:
         interactions = self._fcpw.interaction_3D_list()
         self.scene.find_closest_points(
-            np.asfortranarray((q - self.centre).astype(np.float32)),
+            np.asfortranarray(((q - self.centre) * self.scale).astype(np.float32)),
             np.full(len(q), np.inf, np.float32),
             interactions,
         )
@@ -259,6 +267,10 @@ class MeshSurface(Surface):
     """
 
     kind = "mesh"
+    default_distance = "surface"
+    can_fold = True
+    #: How many charts (one per edit origin) are kept.
+    CHART_CACHE = 8
 
     def __init__(
         self,
@@ -291,6 +303,7 @@ class MeshSurface(Surface):
         used[self.faces.ravel()] = True
         lo, hi = self.positions[used].min(axis=0), self.positions[used].max(axis=0)
         self._size = 0.5 * float(np.linalg.norm(hi - lo))
+        self._centre = 0.5 * (lo + hi)
         if backend is not None and backend not in _TREES:
             raise ShadeEditError(
                 f"mesh {self.name!r}: unknown closest-point backend {backend!r} "
@@ -299,6 +312,8 @@ class MeshSurface(Surface):
         self._backend = backend
         self._tree = None
         self._topology = None
+        self._welded: MeshTopology | None = None
+        self._charts: OrderedDict[tuple, MeshChart] = OrderedDict()
         self._heat = None
         self._distance_fields: OrderedDict[tuple, tuple] = OrderedDict()
         #: How many per-vertex distance fields :meth:`geodesic` keeps (one per source).
@@ -421,6 +436,9 @@ class MeshSurface(Surface):
         if n == 0:
             return SurfacePoints(p, face, bary)
         finite = np.isfinite(q).all(axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            far = np.abs(q - self._centre).max(axis=1) > MAX_RANGE * max(self._size, 1e-300)
+        finite &= ~far
         all_finite = bool(finite.all())
         qf = q if all_finite else q[finite]
         live = self._get_tree().nearest(qf)
@@ -439,7 +457,7 @@ class MeshSurface(Surface):
     def _corners(self, face: np.ndarray) -> np.ndarray:
         """``(N, 3)`` vertex indices of each point's triangle; ``(v, v, v)`` for ``-1 - v``."""
         face = np.asarray(face, dtype=np.int64)
-        corners = self.faces[np.maximum(face, 0)]
+        corners = np.take(self.faces, np.maximum(face, 0), axis=0)
         bare = face < 0
         if bare.any():
             corners[bare] = (-1 - face[bare])[:, None]
@@ -459,17 +477,19 @@ class MeshSurface(Surface):
         points = self._located(points)
         corners = self._corners(points.face)
         bary = np.asarray(points.bary, np.float64)
-        n_c = self.normals[corners]  # (N, 3 corners, 3)
-        blend = np.einsum("ij,ijk->ik", bary, n_c)
-        length = np.linalg.norm(blend, axis=1, keepdims=True)
+        # Columns, contiguous: numpy is slow on rows of three here.
+        ct, bt = np.ascontiguousarray(corners.T), np.ascontiguousarray(bary.T)
+        n_c = [np.take(self.normals, ct[k], axis=0) for k in range(3)]
+        blend = bt[0][:, None] * n_c[0] + bt[1][:, None] * n_c[1] + bt[2][:, None] * n_c[2]
+        length = np.sqrt(np.einsum("ij,ij->i", blend, blend))[:, None]
         with np.errstate(invalid="ignore", divide="ignore"):
             out = blend / length
-        # Opposite normals can blend to zero: fall back to the heaviest corner's normal.
-        main = np.argmax(np.nan_to_num(bary, nan=0.0), axis=1)
-        rows = np.arange(len(bary))
-        vertex_row = (bary[rows, main] == 1.0) | (length[:, 0] == 0)
+        # At a vertex its own normal exactly; where opposite normals blend to zero, the
+        # heaviest corner's.
+        vertex_row = (np.maximum(np.maximum(bt[0], bt[1]), bt[2]) == 1.0) | (length[:, 0] == 0)
         if vertex_row.any():
-            out[vertex_row] = n_c[rows[vertex_row], main[vertex_row]]
+            main = np.argmax(np.nan_to_num(bary[vertex_row], nan=0.0), axis=1)
+            out[vertex_row] = np.stack(n_c, 1)[np.flatnonzero(vertex_row), main]
         return out
 
     def vertex_points(self) -> SurfacePoints:
@@ -504,6 +524,70 @@ class MeshSurface(Surface):
         if values.ndim == 1:
             return np.einsum("ij,ij->i", bary, values[corners])
         return np.einsum("ij,ijk->ik", bary, values[corners])
+
+    # ----------------------------------------------------------------- charts
+    @property
+    def topology(self) -> MeshTopology:
+        """The welded connectivity (built on first use)."""
+        if self._welded is None:
+            live = np.zeros(len(self.faces), bool)
+            live[self.live_faces] = True
+            self._welded = MeshTopology(self.positions, self.faces, live)
+        return self._welded
+
+    def chart(self, origin, axis=None, reach: float = np.inf) -> MeshChart:
+        """The chart around the surface point nearest ``origin`` (:mod:`.chart`), complete at
+        least to ``reach`` (or over the whole part of the mesh it is on). Charts are kept per
+        origin and axis and grown when a larger reach is asked for."""
+        key = (tuple(float(v) for v in np.asarray(origin, np.float64).ravel()),
+               None if axis is None else tuple(float(v) for v in np.ravel(axis)))
+        cached = self._charts.get(key)
+        if cached is not None and (cached.radius >= reach or np.isinf(cached.radius)):
+            self._charts.move_to_end(key)
+            return cached
+        at = self.project(np.asarray(key[0])[None])
+        if not np.isfinite(at.p).all():
+            raise self._error(f"a chart origin must be finite, got {list(key[0])}")
+        topology = self.topology
+        limit = 1.25 * reach + 2 * topology.edge_length
+        while True:
+            chart = build_chart(topology, int(at.face[0]), at.bary[0], key[1], limit)
+            if chart.radius >= reach or np.isinf(chart.radius):
+                break
+            limit = max(1.5 * limit, 1.25 * reach)
+        self._charts[key] = chart
+        self._charts.move_to_end(key)
+        while len(self._charts) > self.CHART_CACHE:
+            self._charts.popitem(last=False)
+        return chart
+
+    def drag_length(self, a, b) -> float:
+        """The chart distance from ``a`` to ``b``: along the surface (inf: another part)."""
+        b_point = self.project(np.asarray(b, np.float64).reshape(1, 3))
+        reach = 1.5 * float(np.linalg.norm(np.subtract(a, b))) + self.topology.edge_length
+        while True:
+            chart = self.chart(a, None, reach)
+            c = chart.coords(b_point)[0]
+            if np.isfinite(c).all():
+                return float(np.linalg.norm(c))
+            if np.isinf(chart.radius):
+                return np.inf
+            reach *= 2
+
+    def fold(self, points: SurfacePoints, p_field: np.ndarray, n_field: np.ndarray):
+        """Per-vertex positions and normals ``(V, 3)`` interpolated at surface points (the
+        normals renormalised)."""
+        corners = self._corners(points.face)
+        bary = np.asarray(points.bary, np.float64)
+        p = sum(bary[:, k:k + 1] * np.take(p_field, corners[:, k], axis=0) for k in range(3))
+        n = sum(bary[:, k:k + 1] * np.take(n_field, corners[:, k], axis=0) for k in range(3))
+        length = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
+        zero = np.flatnonzero(length[:, 0] == 0)
+        n = n / np.where(length > 0, length, 1)
+        if len(zero):  # opposite normals: the heaviest corner's
+            main = np.argmax(bary[zero], axis=1)
+            n[zero] = n_field[corners[zero, main]]
+        return p, n
 
     # --------------------------------------------------------------- topology
     def _get_topology(self) -> dict:

@@ -7,7 +7,10 @@ uses only this interface, in numpy (float64):
   :class:`SurfacePoints` (a mesh also says which triangle and where in it);
 - :meth:`Surface.normal`: the unit normal at such points (a mesh blends its vertex normals);
 - :meth:`Surface.geodesic`: distances along the surface from one surface point (an optional
-  distance for drags, so that one part does not leak into a nearby one).
+  distance for drags, so that one part does not leak into a nearby one);
+- :meth:`Surface.chart`: a chart around a surface point, in which edits move points (along
+  the surface on a mesh, :class:`~mi_shadeedit.geometry.chart.MeshChart`; in the tangent
+  frame in space and back by the radial projection on the sphere, :class:`SphereChart`).
 
 :class:`Sphere` is analytic and also works on Dr.Jit arrays (``*_dr`` methods), so that the
 plugin can evaluate lookups exactly per shading point on Mitsuba's analytic ``sphere`` shape.
@@ -48,10 +51,14 @@ class SurfacePoints:
 
     def take(self, index) -> SurfacePoints:
         """The points selected by ``index`` (a mask or an index array)."""
+        index = np.asarray(index)
+        if index.dtype == bool:
+            index = np.flatnonzero(index)
+        # np.take: several times faster than fancy indexing of rows in numpy 2.4.
         return SurfacePoints(
-            self.p[index],
-            None if self.face is None else self.face[index],
-            None if self.bary is None else self.bary[index],
+            np.take(self.p, index, axis=0),
+            None if self.face is None else np.take(self.face, index),
+            None if self.bary is None else np.take(self.bary, index, axis=0),
         )
 
     def put(self, index, other: SurfacePoints) -> None:
@@ -70,10 +77,31 @@ class SurfacePoints:
 
 
 class Surface(ABC):
-    """A surface in object space: nearest points, normals and (optionally) geodesics."""
+    """A surface in object space: nearest points, normals, charts and (optionally) geodesics.
+    """
 
     #: Name used in messages.
     kind: str = "surface"
+    #: The kernel distance of edits that name none (``surface``: along it, in the chart).
+    default_distance: str = "surface"
+    #: Whether charts are the ambient space, so that moves add up in space (the sphere).
+    charts_in_space: bool = False
+    #: Whether per-vertex lookups can be interpolated at surface points (:meth:`fold`).
+    can_fold: bool = False
+
+    @abstractmethod
+    def chart(self, origin, axis, reach: float):
+        """A chart around the surface point ``origin`` (``axis``: its first axis, or None),
+        complete at least to ``reach`` from it where the surface allows."""
+
+    def drag_length(self, a, b) -> float:
+        """The length of a drag from ``a`` to ``b`` that its default radius scales with."""
+        return float(np.linalg.norm(np.subtract(a, b)))
+
+    def fold(self, points: SurfacePoints, p_field: np.ndarray, n_field: np.ndarray):
+        """Per-vertex positions and normals interpolated at surface points (see
+        :attr:`can_fold`)."""
+        raise ShadeEditError(f"{self.kind} surfaces cannot interpolate vertex values")
 
     @property
     @abstractmethod
@@ -173,6 +201,22 @@ class Sphere(Surface):
         b = self.normal(points)
         return self.radius * np.arccos(np.clip(b @ a, -1.0, 1.0))
 
+    # ------------------------------------------------------------- charts
+    default_distance = "euclidean"
+    charts_in_space = True
+
+    def chart(self, origin, axis=None, reach: float = np.inf) -> SphereChart:
+        """The tangent frame at ``origin`` (e1 along ``axis`` projected into the tangent
+        plane, else any): coordinates ``(a, b, h)`` of X - O, back by the projection."""
+        o = np.asarray(origin, np.float64)
+        n = self.normal(SurfacePoints(o[None]))[0]
+        t = np.asarray(axis, np.float64) if axis is not None else None
+        if t is None or not np.linalg.norm(t - (t @ n) * n) > 0:
+            t = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        t = t - (t @ n) * n
+        e1 = t / np.linalg.norm(t)
+        return SphereChart(self, o, np.stack([e1, np.cross(n, e1), n]))
+
     # ------------------------------------------------------------ Dr.Jit
     # The plugin evaluates lookups per shading point on Mitsuba's analytic sphere, and the
     # vertex map samples the (u, v) parameterisation: both run inside Dr.Jit kernels.
@@ -228,3 +272,51 @@ class Sphere(Surface):
         a = self.normal_dr(source)
         b = self.normal_dr(p)
         return self.radius * dr.safe_acos(dr.clip(dr.dot(a, b), -1, 1))
+
+
+class SphereChart:
+    """The tangent frame at a point O of a sphere, in space: X has coordinates
+    ``(a, b, h) = axes (X - O)`` and a chart point q is carried back to the surface by the
+    sphere's projection of ``O + axesᵀ q``. A drag's move in it is A - B in space, so an edit
+    on the sphere is the paper's ``proj(X + w (A - B))``."""
+
+    dim = 3
+    radius = np.inf
+
+    def __init__(self, sphere: Sphere, origin: np.ndarray, axes: np.ndarray):
+        self.sphere = sphere
+        self.origin = origin
+        self.axes = axes
+
+    def covers(self, points: SurfacePoints) -> np.ndarray:
+        return np.ones(len(points), bool)
+
+    def coords(self, points: SurfacePoints) -> np.ndarray:
+        return (np.asarray(points.p, np.float64) - self.origin) @ self.axes.T
+
+    def to_space(self, moves: np.ndarray) -> np.ndarray:
+        """Chart vectors ``(N, 3)`` as vectors in space."""
+        return moves @ self.axes
+
+    def carry(self, points: SurfacePoints, coords: np.ndarray, move: np.ndarray
+              ) -> SurfacePoints:
+        """proj(X + axesᵀ move): the move made in space; X itself where that has no nearest
+        point."""
+        q = self.sphere.project(np.asarray(points.p, np.float64) + move @ self.axes)
+        ok = np.isfinite(q.p).all(axis=1)
+        q.p[~ok] = points.p[~ok]
+        return q
+
+    def surface_distance(self, coords: np.ndarray, center: np.ndarray) -> np.ndarray:
+        """Great-circle distance between chart points (on the sphere)."""
+        c = np.asarray(self.sphere.center)
+        a = self.origin + coords @ self.axes - c
+        b = self.origin + np.asarray(center) @ self.axes - c
+        cos = (a @ b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b))
+        return self.sphere.radius * np.arccos(np.clip(cos, -1.0, 1.0))
+
+    def border_points(self) -> SurfacePoints:
+        return SurfacePoints(np.zeros((0, 3)))
+
+    def vertex_points(self) -> SurfacePoints:
+        return SurfacePoints(np.zeros((0, 3)))

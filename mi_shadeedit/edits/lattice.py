@@ -1,0 +1,323 @@
+r"""The lookup at the resolution the image needs: per-face sample lattices, refined adaptively.
+
+The paper's vertex map is a texture: the looked-up normal and position are known at any
+surface point. The renderer interpolates them across each triangle from the triangle's
+corners, which is exact where L is affine across the triangle and faceted where L, or the
+normal at L, bends inside it (a drag of a few pixels on a coarse mesh). Faces where that
+interpolation departs from the true lookup get a regular lattice of samples instead, Mesh
+Colors style (Yuksel, Keyser and House 2010: no UVs needed), of resolution R: the points
+
+.. math:: X_{ij} = \left(1 - \tfrac{i + j}{R}\right) v_0 + \tfrac{i}{R} v_1 + \tfrac{j}{R} v_2,
+          \qquad i, j \ge 0,\ i + j \le R,
+
+stored row by row (row j holds i = 0 .. R - j: sample :func:`index`), interpolated over the
+:math:`R^2` sub-triangles. R doubles from 1 (the corners) while any sub-edge midpoint or
+sub-triangle centre of a face is further than the tolerance from its interpolated value, up to
+:data:`MAX_RES`. Where the lookup jumps (a split's dividing line) the error stays large at
+every resolution: the renderer then takes the nearest sample of a sub-triangle whose samples
+are far apart instead of blending across the jump (:func:`jump_threshold`).
+
+Everything here is numpy on object-space values; the session turns a :class:`Lattice` into
+the renderer's buffers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: The finest lattice: 32 x 32 sub-triangles (561 samples) per face.
+MAX_RES = 32
+#: Angle (radians) between the interpolated and the true looked-up normal that refines.
+NORMAL_TOLERANCE = 5e-3
+#: Distance (times the surface size) between interpolated and true looked-up positions that
+#: refines.
+POSITION_TOLERANCE = 1e-3
+#: A sub-triangle whose samples lie this many times its own longest edge apart interpolates
+#: across a jump of the lookup: the nearest sample is shown instead.
+JUMP_FACTOR = 8.0
+#: ... and so does one whose sample normals differ by more than this angle (radians): the
+#: lookup crosses a crease of the mesh (split normals), where the normal jumps.
+JUMP_ANGLE = np.radians(20.0)
+#: The most samples all lattices of a shape hold (about 4.6e7 bytes in the renderer).
+MAX_SAMPLES = 2_000_000
+
+
+def count(res: int) -> int:
+    """Samples in a lattice of resolution ``res``: (R + 1)(R + 2) / 2."""
+    return (res + 1) * (res + 2) // 2
+
+
+def index(res, i, j):
+    """Position of lattice point (i, j) in a face's samples (row j, then i)."""
+    return j * (res + 1) - (j * (j - 1)) // 2 + i
+
+
+def lattice_bary(res: int) -> np.ndarray:
+    """``(count(res), 3)`` barycentrics of the lattice points, in sample order."""
+    jj, ii = np.meshgrid(np.arange(res + 1), np.arange(res + 1), indexing="ij")
+    keep = ii + jj <= res
+    i, j = ii[keep], jj[keep]  # row-major in j: exactly the sample order
+    return np.stack([res - i - j, i, j], 1) / res
+
+
+def locate(res: int, bary: np.ndarray):
+    """The sub-triangle of each barycentric point and its weights there.
+
+    Returns ``(corners (N, 3) sample indices, weights (N, 3))`` — the renderer's rule.
+    """
+    b = np.clip(np.asarray(bary, np.float64), 0.0, 1.0)
+    s1, s2 = b[:, 1] * res, b[:, 2] * res
+    i = np.clip(np.floor(s1), 0, res - 1).astype(np.int64)
+    j = np.clip(np.floor(s2), 0, res - 1).astype(np.int64)
+    over = i + j > res - 1
+    i = np.where(over, np.maximum(res - 1 - j, 0), i)
+    f1, f2 = s1 - i, s2 - j
+    upper = f1 + f2 > 1
+    lower_c = np.stack([index(res, i, j), index(res, i + 1, j), index(res, i, j + 1)], 1)
+    upper_c = np.stack([index(res, i + 1, j + 1), index(res, i, j + 1), index(res, i + 1, j)], 1)
+    lower_w = np.stack([1 - f1 - f2, f1, f2], 1)
+    upper_w = np.stack([f1 + f2 - 1, 1 - f1, 1 - f2], 1)
+    corners = np.where(upper[:, None], upper_c, lower_c)
+    weights = np.where(upper[:, None], upper_w, lower_w)
+    return corners, np.clip(weights, 0.0, 1.0)
+
+
+def jump_threshold(face_edge: np.ndarray, res) -> np.ndarray:
+    """Squared sample spread above which a sub-triangle shows its nearest sample."""
+    return (JUMP_FACTOR * np.asarray(face_edge, np.float64) / np.asarray(res)) ** 2
+
+
+def interpolate(res: int, p: np.ndarray, n: np.ndarray, bary: np.ndarray, edge: np.ndarray):
+    """Interpolated positions and normals of lattices of one resolution.
+
+    ``p``, ``n``: ``(K, count(res), 3)`` samples of K faces; ``bary`` ``(T, 3)`` the same
+    points in every face; ``edge`` ``(K,)`` each face's longest edge (the jump rule).
+    Returns ``(K, T, 3)`` positions and unit normals, by the renderer's rule.
+    """
+    corners, weights = locate(res, bary)
+    pc = p[:, corners]  # (K, T, 3 corners, 3)
+    nc = n[:, corners]
+    pi = np.einsum("tc,ktcx->ktx", weights, pc)
+    ni = np.einsum("tc,ktcx->ktx", weights, nc)
+    pairs = ((0, 1), (1, 2), (2, 0))
+    spread = np.max([np.sum((pc[:, :, a] - pc[:, :, b]) ** 2, -1) for a, b in pairs], axis=0)
+    agree = np.min([np.sum(nc[:, :, a] * nc[:, :, b], -1) for a, b in pairs], axis=0)
+    jump = (spread > jump_threshold(edge, res)[:, None]) | (agree < np.cos(JUMP_ANGLE))
+    if jump.any():
+        nearest = np.argmax(weights, axis=1)  # (T,)
+        t = np.arange(len(bary))
+        pi = np.where(jump[..., None], pc[:, t, nearest], pi)
+        ni = np.where(jump[..., None], nc[:, t, nearest], ni)
+    length = np.linalg.norm(ni, axis=-1, keepdims=True)
+    return pi, ni / np.where(length > 0, length, 1)
+
+
+def sample_at(lattice: Lattice, face: np.ndarray, bary: np.ndarray, edge: np.ndarray):
+    """Positions and unit normals of ``lattice`` at surface points of its faces (the
+    renderer's rule, point by point); ``edge``: each point's face's longest edge.
+
+    Every ``face`` must have a lattice (``lattice.faces``).
+    """
+    k = np.searchsorted(lattice.faces, face)
+    res, first = lattice.res[k], lattice.offset[k]
+    p_out, n_out = np.empty((len(face), 3)), np.empty((len(face), 3))
+    for r in np.unique(res):
+        rows = np.flatnonzero(res == r)
+        corners, weights = locate(int(r), bary[rows])
+        idx = first[rows, None] + corners
+        pc, nc = lattice.p[idx], lattice.n[idx]  # (M, 3 corners, 3)
+        p = np.einsum("mc,mcx->mx", weights, pc)
+        n = np.einsum("mc,mcx->mx", weights, nc)
+        pairs = ((0, 1), (1, 2), (2, 0))
+        spread = np.max([np.sum((pc[:, a] - pc[:, b]) ** 2, -1) for a, b in pairs], axis=0)
+        agree = np.min([np.sum(nc[:, a] * nc[:, b], -1) for a, b in pairs], axis=0)
+        jump = (spread > jump_threshold(edge[rows], r)) | (agree < np.cos(JUMP_ANGLE))
+        near = np.argmax(weights, axis=1)
+        m = np.arange(len(rows))
+        p = np.where(jump[:, None], pc[m, near], p)
+        n = np.where(jump[:, None], nc[m, near], n)
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        p_out[rows], n_out[rows] = p, n / np.where(length > 0, length, 1)
+    return p_out, n_out
+
+
+def _test_bary(res: int) -> np.ndarray:
+    """Where a lattice of resolution ``res`` is checked: the points the next resolution
+    adds (every sub-edge's midpoint) and every sub-triangle's centre."""
+    fine = lattice_bary(2 * res)
+    r2 = np.rint(fine * 2 * res).astype(np.int64)
+    new = fine[np.any(r2 % 2 == 1, axis=1)]
+    centres = []
+    for corners in _subtriangles(res):
+        centres.append(lattice_bary(res)[corners].mean(axis=0))
+    return np.concatenate([new, np.array(centres).reshape(-1, 3)])
+
+
+def _subtriangles(res: int) -> np.ndarray:
+    """``(res², 3)`` sample indices of the sub-triangles of a lattice."""
+    out = []
+    for j in range(res):
+        for i in range(res - j):
+            out.append((index(res, i, j), index(res, i + 1, j), index(res, i, j + 1)))
+            if i + j < res - 1:
+                out.append((index(res, i + 1, j + 1), index(res, i, j + 1),
+                            index(res, i + 1, j)))
+    return np.array(out, np.int64)
+
+
+@dataclass(eq=False)
+class Lattice:
+    """Sample lattices of some faces of one mesh (object space).
+
+    Attributes
+    ----------
+    faces
+        ``(K,)`` the faces with a lattice (R >= 2), sorted.
+    res
+        ``(K,)`` each one's resolution R.
+    offset
+        ``(K,)`` where its samples start in ``p`` and ``n``.
+    p, n
+        ``(S, 3)`` looked-up positions and unit normals at the samples.
+    checked
+        ``(C,)`` every face the refinement looked at (those that kept R = 1 too).
+    """
+
+    faces: np.ndarray
+    res: np.ndarray
+    offset: np.ndarray
+    p: np.ndarray
+    n: np.ndarray
+    checked: np.ndarray
+
+    @classmethod
+    def empty(cls) -> Lattice:
+        z = np.zeros(0, np.int64)
+        return cls(z, z, z, np.zeros((0, 3)), np.zeros((0, 3)), z)
+
+    def __len__(self) -> int:
+        return len(self.faces)
+
+    @property
+    def samples(self) -> int:
+        return len(self.p)
+
+    def without(self, faces: np.ndarray) -> Lattice:
+        """The lattices of faces not in ``faces``."""
+        keep = ~np.isin(self.faces, faces)
+        return self._subset(keep, self.checked[~np.isin(self.checked, faces)])
+
+    def _subset(self, keep: np.ndarray, checked: np.ndarray) -> Lattice:
+        res, offset = self.res[keep], self.offset[keep]
+        sizes = (res + 1) * (res + 2) // 2
+        rows = np.concatenate([np.arange(o, o + c) for o, c in zip(offset, sizes, strict=True)]) \
+            if len(res) else np.zeros(0, np.int64)
+        new_offset = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) \
+            if len(res) else np.zeros(0, np.int64)
+        return Lattice(self.faces[keep], res, new_offset, self.p[rows], self.n[rows], checked)
+
+    @staticmethod
+    def merge(a: Lattice, b: Lattice) -> Lattice:
+        """Both sets of lattices (faces of ``b`` replace those of ``a``)."""
+        a = a.without(b.checked)
+        faces = np.concatenate([a.faces, b.faces])
+        order = np.argsort(faces, kind="stable")
+        res = np.concatenate([a.res, b.res])[order]
+        sizes = (res + 1) * (res + 2) // 2
+        offsets = np.concatenate([a.offset, b.offset + a.samples])[order]
+        p, n = np.concatenate([a.p, b.p]), np.concatenate([a.n, b.n])
+        rows = np.concatenate([np.arange(o, o + c) for o, c in zip(offsets, sizes, strict=True)]) \
+            if len(res) else np.zeros(0, np.int64)
+        new_offset = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) \
+            if len(res) else np.zeros(0, np.int64)
+        return Lattice(faces[order], res, new_offset, p[rows], n[rows],
+                       np.union1d(a.checked, b.checked))
+
+
+def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, evaluate,
+           edge: np.ndarray, size: float, max_res: int = MAX_RES,
+           max_samples: int = MAX_SAMPLES) -> Lattice:
+    """Lattices for ``faces`` where their corners' interpolation is not the lookup.
+
+    Parameters
+    ----------
+    faces
+        ``(K,)`` faces to check.
+    corners_p, corners_n
+        ``(K, 3, 3)`` the exact lookup at their corners (position, unit normal).
+    evaluate
+        ``evaluate(face (M,), bary (M, 3)) -> (p (M, 3), n (M, 3))``: the exact lookup at
+        surface points.
+    edge
+        ``(K,)`` each face's longest edge.
+    size
+        The surface's size (the position tolerance is relative to it).
+    """
+    faces = np.asarray(faces, np.int64)
+    tol_p = POSITION_TOLERANCE * size
+    done_faces, done_res, done_p, done_n = [], [], [], []
+    active = np.arange(len(faces))
+    p, n = np.asarray(corners_p, np.float64), np.asarray(corners_n, np.float64)
+    res, budget = 1, max_samples
+    while len(active) and res < max_res:
+        test = _test_bary(res)
+        fine = lattice_bary(2 * res)
+        f_act = faces[active]
+        # Exact values at the test points of every active face.
+        tp, tn = evaluate(np.repeat(f_act, len(test)), np.tile(test, (len(active), 1)))
+        tp, tn = tp.reshape(len(active), len(test), 3), tn.reshape(len(active), len(test), 3)
+        ip, inn = interpolate(res, p, n, test, edge[active])
+        cos = np.clip(np.sum(tn * inn, -1), -1.0, 1.0)
+        err = np.maximum(np.arccos(cos) / NORMAL_TOLERANCE,
+                         np.linalg.norm(tp - ip, axis=-1) / tol_p).max(axis=1)
+        refine_mask = err > 1
+        if res > 1:  # faces at this resolution that need no finer one are finished
+            keep = ~refine_mask
+            done_faces.append(f_act[keep])
+            done_res.append(np.full(int(keep.sum()), res))
+            done_p.append(p[keep].reshape(-1, 3))
+            done_n.append(n[keep].reshape(-1, 3))
+        grow = np.flatnonzero(refine_mask)
+        need = len(grow) * count(2 * res)
+        if not len(grow) or need > budget:
+            if len(grow) and res > 1:  # out of budget: keep what they have
+                done_faces.append(f_act[grow])
+                done_res.append(np.full(len(grow), res))
+                done_p.append(p[grow].reshape(-1, 3))
+                done_n.append(n[grow].reshape(-1, 3))
+            active = np.zeros(0, np.int64)
+            break
+        budget -= need
+        # The next resolution: old samples where they fall, the checked midpoints elsewhere.
+        r2 = np.rint(fine * 2 * res).astype(np.int64)
+        old = np.all(r2 % 2 == 0, axis=1)
+        old_index = index(res, r2[old, 1] // 2, r2[old, 2] // 2)
+        is_mid = np.any(r2 % 2 == 1, axis=1)
+        n_mid = int(is_mid.sum())
+        new_p = np.empty((len(grow), len(fine), 3))
+        new_n = np.empty((len(grow), len(fine), 3))
+        new_p[:, old], new_n[:, old] = p[grow][:, old_index], n[grow][:, old_index]
+        new_p[:, is_mid], new_n[:, is_mid] = tp[grow, :n_mid], tn[grow, :n_mid]
+        p, n = new_p, new_n
+        active = active[grow]
+        res *= 2
+    if len(active):  # reached the finest resolution
+        done_faces.append(faces[active])
+        done_res.append(np.full(len(active), res))
+        done_p.append(p.reshape(-1, 3))
+        done_n.append(n.reshape(-1, 3))
+    if not done_faces:
+        out = Lattice.empty()
+        out.checked = np.unique(faces)
+        return out
+    f = np.concatenate(done_faces)
+    r = np.concatenate(done_res).astype(np.int64)
+    ps, ns = np.concatenate(done_p), np.concatenate(done_n)
+    sizes = (r + 1) * (r + 2) // 2
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    order = np.argsort(f, kind="stable")
+    rows = np.concatenate([np.arange(starts[k], starts[k] + sizes[k]) for k in order])
+    offset = np.concatenate([[0], np.cumsum(sizes[order])[:-1]]).astype(np.int64)
+    return Lattice(f[order], r[order], offset, ps[rows], ns[rows], np.unique(faces))
