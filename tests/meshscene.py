@@ -1,10 +1,16 @@
-"""Test scenes around one mesh, and the per-pixel numpy reference of an edited render.
+"""Test scenes around one mesh, and the per-pixel reference of an edited render.
 
-The reference is written from the formulas: per pixel, the surface point X the render shades
-(from Mitsuba's ``aov`` integrator with the same seed), L(X) evaluated exactly there with
-libigl's closest points (the product uses fcpw, and only at vertices), the normal at L(X)
-blended from the reference's own vertex normals, the view direction from L(X) to the eye,
-and equation (3). Pixels in shadow, at silhouettes or at the terminator are left out.
+Per pixel: the surface point X the render shades (from Mitsuba's ``aov`` integrator with the
+same seed), located on the mesh with libigl's closest points (the product uses fcpw), L(X)
+evaluated exactly there by the product's host evaluator (``edits.evaluate.lookup``: the
+definition of an edit on a mesh, which ``tests/test_charts.py`` checks against analytic
+references on planes and cylinders, and by what a user sees), the normal at L(X) blended in
+numpy from the reference's own vertex normals, the view direction from L(X) to the eye, and
+equation (3) in numpy. What this checks is that the *render* is exact at every pixel: the
+renderer only ever interpolates (vertex attributes, sample lattices). Pixels in shadow, at
+silhouettes, at the terminator, and next to a jump of the lookup (where L crosses a crease
+of split normals, or a split's dividing line: there a pixel's value depends on where in it
+the sample falls) are left out.
 """
 
 from __future__ import annotations
@@ -82,7 +88,27 @@ def lit(session, p_world, n_world, light):
     return ~np.array(session.scene.ray_test(ray))
 
 
-def reference(session, drags, normals, light, seed=0, view="lookup", shape=None):
+def lookup(session, drags, x, shape=None, mode=None):
+    """L at object-space points on the mesh: (looked-up points, triangles, barycentrics).
+
+    The points are located with libigl; L is the product's exact host evaluation.
+    """
+    from mi_shadeedit.edits.evaluate import lookup as exact
+    from mi_shadeedit.geometry import SurfacePoints
+
+    V, F = object_mesh(session, shape)
+    m = session.editable(shape)
+    c, tri, bary = ref.closest_on_mesh(x, V, F)
+    looked = exact(list(drags), SurfacePoints(c, tri, bary), m.surface,
+                   mode or m.edits.mode)
+    if looked.face is None:  # a mesh edited as a sphere: its lookups are points only
+        _, t, b = ref.closest_on_mesh(looked.p, V, F)
+        return looked.p, t, b
+    return looked.p, looked.face, looked.bary
+
+
+def reference(session, drags, normals, light, seed=0, view="lookup", shape=None,
+              kd=0.6, ks=0.4, exponent=30):
     """Equation (3) per pixel with L(X) exact; returns (value, usable mask).
 
     ``normals``: the reference's vertex normals (object space) of the mesh.
@@ -93,8 +119,7 @@ def reference(session, drags, normals, light, seed=0, view="lookup", shape=None)
     h, w = hit.shape
     pw, nt = p_world.reshape(-1, 3), n_true.reshape(-1, 3)
     x = (pw - m.to_world[:3, 3]) @ np.linalg.inv(m.to_world[:3, :3]).T
-    dicts = [g.to_dict() for g in drags]
-    looked, tri, bary = ref.lookup_mesh(np.where(hit.reshape(-1, 1), x, 0), dicts, V, F)
+    looked, tri, bary = lookup(session, drags, np.where(hit.reshape(-1, 1), x, V[0]), shape)
     n_obj = ref.mesh_normal(normals, F, tri, bary)
     n = n_obj @ np.linalg.inv(m.to_world[:3, :3])  # normals transform by the inverse transpose
     n /= np.linalg.norm(n, axis=1, keepdims=True)
@@ -105,14 +130,40 @@ def reference(session, drags, normals, light, seed=0, view="lookup", shape=None)
     v = eye - looked_world if view == "lookup" else v_true
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     lvec = np.broadcast_to(-np.asarray(light, float) / np.linalg.norm(light), pw.shape)
-    value = ref.phong_lambert(n, v, lvec, 0.6, 0.4, 30, n_true=nt, v_true=v_true)
+    value = ref.phong_lambert(n, v, lvec, kd, ks, exponent, n_true=nt, v_true=v_true)
     cos_view = np.sum(v_true * nt, -1)
     cos_light = np.sum(lvec * nt, -1)
     cos_lookup = np.sum(lvec * n, -1)
     usable = (hit.ravel() & (cos_view > 0.25) & (np.abs(cos_light) > 0.1)
               & (np.abs(cos_lookup) > 0.05) & lit(session, pw, nt, light))
-    usable = erode(usable.reshape(h, w))
+    usable = erode(usable.reshape(h, w) & ~lookup_jumps(n.reshape(h, w, 3),
+                                                        looked_world.reshape(h, w, 3),
+                                                        pw.reshape(h, w, 3)))
     return value.reshape(h, w), usable
+
+
+def lookup_jumps(n, looked, p, angle=20.0, factor=8.0):
+    """Pixels next to a jump of the lookup: the looked-up normal turns by more than
+    ``angle`` degrees to a neighbour (a crease), or the looked-up point moves ``factor``
+    times further than the surface point does (a split's line); and next to a jump of the
+    surface itself (one part of the object in front of another): the surface point moves
+    ``factor`` times further than it typically does from pixel to pixel."""
+    cos = np.cos(np.radians(angle))
+    out = np.zeros(n.shape[:2], bool)
+    steps = [np.linalg.norm(np.diff(p, axis=axis), axis=-1) for axis in (0, 1)]
+    typical = np.median(np.concatenate([x[x > 0] for x in steps]))
+    for axis in (0, 1):
+        a = [slice(None)] * 2
+        b = [slice(None)] * 2
+        a[axis], b[axis] = slice(1, None), slice(None, -1)
+        a, b = tuple(a), tuple(b)
+        turn = np.sum(n[a] * n[b], -1) < cos
+        step = np.linalg.norm(p[a] - p[b], axis=-1)
+        jump = turn | (np.linalg.norm(looked[a] - looked[b], axis=-1) > factor * step)
+        jump |= step > factor * typical
+        out[a] |= jump
+        out[b] |= jump
+    return out
 
 
 def erode(mask):

@@ -112,40 +112,9 @@ def barycentric(p, a, b, c):
     return np.stack([1 - v - w, v, w], -1)
 
 
-def welded_vertex_normals(V, F):
-    """Area-weighted vertex normals with coincident vertices sharing one normal."""
-    unique, weld = np.unique(V, axis=0, return_inverse=True)
-    weld = weld.ravel()
-    f = weld[F]
-    n = np.zeros_like(unique)
-    cross = np.cross(unique[f[:, 1]] - unique[f[:, 0]], unique[f[:, 2]] - unique[f[:, 0]])
-    for k in range(3):
-        np.add.at(n, f[:, k], cross)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    return n[weld]
-
-
 def mesh_normal(N, F, tri, bary):
     n = (bary[..., None] * N[F[tri]]).sum(1)
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
-
-
-def lookup_mesh(x, drags, V, F):
-    """Sequential L(X) on a mesh, per point: newest drag first, each move projected.
-
-    Returns the looked-up points and their (triangle, barycentrics).
-    """
-    p, tri, bary = closest_on_mesh(x, V, F)
-    p = np.asarray(x, np.float64).copy()  # X itself until a drag moves it
-    for drag in reversed(drags):
-        a, b = np.asarray(drag["source"], float), np.asarray(drag["target"], float)
-        w = KERNELS[drag.get("kernel", "wendland")](np.linalg.norm(p - b, axis=-1),
-                                                    drag["radius"])
-        moved = w > 0
-        if moved.any():
-            q, t, bc = closest_on_mesh(p[moved] + w[moved, None] * (a - b), V, F)
-            p[moved], tri[moved], bary[moved] = q, t, bc
-    return p, tri, bary
 
 
 # ----------------------------------------------------------- highlight operators (issue 8)
@@ -230,15 +199,3 @@ def sphere_surface(c=(0, 0, 0), r=1.0):
     c = np.asarray(c, float)
     return (lambda y: project_sphere(y, y, c, r),
             lambda p: (p - c) / np.linalg.norm(p - c))
-
-
-def mesh_surface(V, F, N):
-    """(project, normal_at) of the mesh (V, F) with vertex normals N (libigl closest points)."""
-    def project(y):
-        return closest_on_mesh(y, V, F)[0]
-
-    def normal_at(p):
-        _, tri, bary = closest_on_mesh(np.asarray(p, float)[None], V, F)
-        return mesh_normal(N, F, tri, bary)[0]
-
-    return project, normal_at

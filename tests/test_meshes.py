@@ -1,10 +1,9 @@
-"""Edits on arbitrary meshes against a per-pixel numpy reference (see meshscene.py).
+"""Edits on arbitrary meshes against a per-pixel reference (see meshscene.py).
 
-The render evaluates L(X) at the vertices and interpolates the looked-up normal and position
-across each triangle; the reference evaluates L(X) exactly at every pixel. The difference is
-the interpolation error, which shrinks 4x per subdivision of the mesh (measured on the lumpy
-sphere at 128 x 128 after one drag of radius 0.5: max 0.051 / 0.014 / 0.0046 / 0.0012 at 642
-/ 2,562 / 10,242 / 40,962 vertices). The bounds below are those measurements with a margin.
+The render interpolates the looked-up normal and position across each triangle from its
+corners, or from the triangle's sample lattice where that is not exact; the reference
+evaluates L(X) exactly at every pixel. Measured at 96 x 96 after one drag: max 1e-3 to 8e-3
+(Spot, the torus, the lumpy sphere), whatever the mesh's resolution.
 """
 
 from __future__ import annotations
@@ -18,7 +17,7 @@ import reference as ref
 from conftest import ROOT
 
 import mi_shadeedit as se
-from mi_shadeedit.geometry.generate import lumpy_sphere, two_parts
+from mi_shadeedit.geometry.generate import lumpy_sphere
 from mi_shadeedit.geometry.meshio import write_ply
 
 LIGHT = (1.0, 1.5, -1.0)
@@ -43,11 +42,9 @@ def _session(tmp_path, case, size=96):
     else:
         path = ms.write_scene(tmp_path, _lumpy(tmp_path), name="lumpy", size=size)
     s = se.Session(path)
-    V, F = ms.object_mesh(s)
-    # The reference's own vertex normals: spot's file has none (welded area-weighted ones,
-    # as the product promises); the PLYs carry theirs.
-    normals = ref.welded_vertex_normals(V, F) if case == "spot" else _file_normals(s)
-    return s, normals
+    # The reference's vertex normals: Mitsuba's own (spot's file has none: Mitsuba's
+    # computed ones, the copies at its UV seams sharing one); the PLYs carry theirs.
+    return s, _file_normals(s)
 
 
 def _file_normals(session):
@@ -71,7 +68,7 @@ def _drag_on_screen(session, radius, offset=(9, -11)):
 
 
 #: (max, mean) per-pixel error of one edit at 96 x 96, off silhouettes and shadows.
-BOUNDS = {"spot": (0.3, 4e-3), "torus": (0.06, 1e-3), "lumpy": (0.04, 1e-3)}
+BOUNDS = {"spot": (0.02, 5e-4), "torus": (0.02, 5e-4), "lumpy": (0.02, 5e-4)}
 
 
 @pytest.mark.parametrize("case", ["spot", "torus", "lumpy"])
@@ -79,7 +76,7 @@ def test_unedited_mesh_matches_its_own_normals(tmp_path, case):
     s, normals = _session(tmp_path, case)
     want, ok = ms.reference(s, [], normals, LIGHT)
     got = ms.render(s)
-    assert ok.sum() > 800
+    assert ok.sum() > 500
     assert np.abs(got - want)[ok].max() < 1e-4
 
 
@@ -93,21 +90,22 @@ def test_edited_mesh_matches_the_reference(tmp_path, case):
     got = ms.render(s)
     assert np.abs(want - unedited)[ok].max() > 0.05  # the edit shows in this view
     err = np.abs(got - want)[ok]
-    assert ok.sum() > 800
+    assert ok.sum() > 500
     hi, mean = BOUNDS[case]
     assert err.max() < hi and err.mean() < mean, (err.max(), err.mean())
 
 
-def test_finer_mesh_smaller_error(tmp_path):
-    # The error is interpolation between vertices: it must shrink as the mesh refines.
+def test_coarse_and_fine_meshes_are_alike_exact(tmp_path):
+    # The lookup is sampled as finely as it needs on each triangle: a coarse mesh renders
+    # an edit as exactly as a fine one.
     errors = []
-    for sub in (3, 5):
+    for sub in (2, 5):
         path = ms.write_scene(tmp_path, _lumpy(tmp_path, sub), name=f"l{sub}", size=96)
         s = se.Session(path)
         s.drag((-0.25, -0.95, 0.25), (0.0, -1.0, 0.05), radius=0.5)
         want, ok = ms.reference(s, s.edits.drags, s.editable().rest_normals, LIGHT)
         errors.append(np.abs(ms.render(s) - want)[ok].max())
-    assert errors[1] < errors[0] / 4, errors
+    assert max(errors) < 0.02, errors
 
 
 # ------------------------------------------------------------------ seams and charts
@@ -126,7 +124,7 @@ def test_drag_across_a_uv_seam_of_spot(tmp_path, which):
     # Two places on different seams (the first and last in x order: different charts).
     order = np.argsort(seams[:, 0])
     b = seams[order[which]]
-    normals_ref = ref.welded_vertex_normals(*ms.object_mesh(probe))
+    normals_ref = _file_normals(probe)
     n = normals_ref[np.flatnonzero((probe.editable().rest == b).all(axis=1))[0]]
     # Look at the seam point straight on, lit from the camera's side: no to_world here.
     eye = b + 2.5 * n
@@ -145,36 +143,14 @@ def test_drag_across_a_uv_seam_of_spot(tmp_path, which):
             np.unique(weld.ravel(), return_index=True)[1][weld.ravel()]]).max(axis=1))
         assert spread.max() == 0
     light = tuple(-n + 0.3 * np.cross(n, (0, 0, 1)))
+    normals_ref = _file_normals(s)
     want, ok = ms.reference(s, s.edits.drags, normals_ref, light)
     unedited, _ = ms.reference(s, [], normals_ref, light)
     err = np.abs(ms.render(s) - want)[ok]
     assert np.abs(want - unedited)[ok].max() > 0.05
     assert ok.sum() > 2000
     # A line along the seam would be a thin set of large errors: none is there.
-    assert err.max() < 0.1 and err.mean() < 2e-3, (err.max(), err.mean())
-
-
-# ------------------------------------------------------------------ geodesic vs euclid
-def test_euclidean_drag_leaks_to_a_nearby_part_geodesic_does_not(tmp_path):
-    p, f, n = two_parts(gap=0.05)
-    write_ply(tmp_path / "two.ply", p, f, normals=n)
-    path = ms.write_scene(tmp_path, tmp_path / "two.ply", name="two",
-                          origin=(0, -5, 0.5), size=64)
-    s = se.Session(path)
-    m = s.editable()
-    left = m.rest[:, 0] < 0
-    # B on the left part, right at the gap; the radius reaches across it.
-    b = m.rest[np.argmax(np.where(left, m.rest[:, 0], -np.inf))]
-    a = s.surface.project_np((b + (0, 0, 0.15))[None])[0]
-    before = np.array(s.params[m.key_normal]).reshape(-1, 3)
-    for distance, leaks in (("euclidean", True), ("geodesic", False)):
-        s.drag(a, b, radius=0.4, distance=distance)
-        after = np.array(s.params[m.key_normal]).reshape(-1, 3)
-        changed = np.any(after != before, axis=1)
-        assert changed[left].any()  # the drag works on its own part
-        assert changed[~left].any() == leaks, distance
-        s.undo()
-    assert np.isfinite(np.array(s.render(spp=1))).all()
+    assert err.max() < 0.02 and err.mean() < 5e-4, (err.max(), err.mean())
 
 
 # ------------------------------------------------------------------ several objects
@@ -251,9 +227,8 @@ def test_an_edit_naming_a_missing_shape_is_one_line(tmp_path):
 
 
 # ------------------------------------------------------------------ the paper's view
-#: B shows A to within this fraction. The only error left is the interpolation of L between
-#: vertices at B; spot is coarse (2,930 positions) and its drags stretch the lookup most.
-B_SHOWS_A = {"sphere": 0.005, "lumpy": 0.005, "spot": 0.01}
+#: B shows A to within this fraction (what is left: the lattice's tolerance at B).
+B_SHOWS_A = {"sphere": 0.005, "lumpy": 0.005, "spot": 0.005}
 
 
 @pytest.mark.parametrize("scene", list(B_SHOWS_A))

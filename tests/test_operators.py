@@ -77,28 +77,8 @@ def test_operator_lookup_matches_the_reference_on_a_sphere(kind, mode):
     assert np.abs(got - want).max() < 1e-9
 
 
-@pytest.fixture(scope="module")
-def torus_mesh():
-    V, F, N = torus(1.0, 0.4, (64, 32))
-    return se.MeshSurface(V, F, N, name="torus"), V, F, N
-
-
-@pytest.mark.parametrize("mode", MODES)
-def test_operators_match_the_reference_on_a_generated_mesh(torus_mesh, mode):
-    """Exact closest points (libigl) on both sides: equal to rounding."""
-    _, V, F, N = torus_mesh
-    surface = se.MeshSurface(V, F, N, name="torus", backend="libigl")
-    rng = np.random.default_rng(7)
-    outer = np.flatnonzero(V[:, 1] < -1.2)  # vertices on the outside of the tube, facing -y
-    c = V[rng.choice(outer, 5, replace=False)]
-    stack = [_operator(kind, p, rng, 0.45, "wendland") for kind, p in zip(KINDS, c, strict=False)]
-    stack.insert(2, se.Drag(tuple(c[4]), tuple(surface.project_np([c[4] + 0.08])[0]),
-                            radius=0.3))
-    got = Edits(stack, mode).lookup(V, surface)
-    want = ref.lookup_edits(V, [g.to_dict() for g in stack], *ref.mesh_surface(V, F, N), mode)
-    moved = np.any(got != V, axis=1)
-    assert 0.05 < moved.mean() < 0.9
-    assert np.abs(got - want).max() < 1e-12
+# On meshes the operators work in their charts: tests/test_charts.py checks them against the
+# planar formulas on a flat mesh.
 
 
 def test_operators_on_an_editable_mesh_write_the_reference_lookup(tmp_path):
@@ -107,27 +87,24 @@ def test_operators_on_an_editable_mesh_write_the_reference_lookup(tmp_path):
     write_ply(tmp_path / "torus.ply", p, f, normals=n)
     s = se.Session(ms.write_scene(tmp_path, tmp_path / "torus.ply", name="torus", size=32))
     m = s.editable()
-    V, F, N = m.rest, m.faces, m.rest_normals
+    V = m.rest
     front = np.array([0.0, -1.4, 0.0])
     c = V[np.argsort(np.linalg.norm(V - front, axis=1))[[0, 40, 80, 120]]]
     s.edit(Scale(tuple(c[0]), 1.5, 0.5))
     s.edit({"type": "rotate", "center": list(c[1]), "angle": 70, "radius": 0.5})
     s.edit(Split(tuple(c[2]), (1, 0, 0), 0.1, 0.4))
     s.edit(Square(tuple(c[3]), (1, 0, 1), 0.5))
-    dicts = [g.to_dict() for g in s.edits.drags]
-    project, normal_at = ref.mesh_surface(V, F, N)
-    want = ref.lookup_edits(V, dicts, project, normal_at)
     got = np.array(s.params[m.key_position]).reshape(-1, 3)
     assert np.any(got != np.float32(V), axis=1).mean() > 0.05
-    # The attributes are the host lookup (float32) ...
+    # The attributes are the host lookup (float32), and the normals there.
+    from mi_shadeedit.edits.evaluate import lookup
+
+    looked = lookup(s.edits.drags, m.field.rest, m.surface)
+    assert np.abs(got - looked.p).max() < 1e-6
     assert np.abs(got - s.edits.lookup(V, m.surface)).max() < 1e-6
-    # ... and fcpw picks each closest triangle in float32: a few vertices in a thousand land
-    # up to 1e-4 from libigl's exact choice (9 of 4,608 here); the rest agree to float32.
-    _, tri, bary = ref.closest_on_mesh(want, V, F)
     n_got = np.array(s.params[m.key_normal]).reshape(-1, 3)
-    for err in (np.abs(got - want), np.abs(n_got - ref.mesh_normal(N, F, tri, bary))):
-        err = err.max(axis=1)
-        assert err.max() < 1e-3 and (err > 1e-5).mean() < 0.005, (err.max(), (err > 1e-5).sum())
+    moved = np.any(looked.p != V, axis=1)
+    assert np.abs(n_got[moved] - m.surface.normal(looked.take(moved))).max() < 1e-6
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -235,7 +212,7 @@ def test_edit_files_round_trip_every_kind(tmp_path):
     assert [e["type"] for e in text["edits"]] == ["drag", *KINDS]
     assert text["edits"][1] == {"type": "scale", "shape": "sphere", "center": list(c),
                                 "factor": 1.5, "radius": 0.8, "kernel": "wendland"}
-    assert EditFile.load(tmp_path / "ops.json").stack().drags == s.edits.drags
+    assert Edits.from_file(EditFile.load(tmp_path / "ops.json")).drags == s.edits.drags
     again = se.Session(SPHERE_XML, width=48, height=48)
     again.load_edits(tmp_path / "ops.json")
     assert again.edits.drags == s.edits.drags

@@ -74,11 +74,12 @@ class Placed:
         outside the chart.
 
         The taper :math:`\tau = s(\min(1, a / \beta))`, :math:`s(t) = t^2 (3 - 2t)`, with a
-        the distance along edges to the nearest untrusted face (beyond a thin part of the
-        surface, :func:`~mi_shadeedit.geometry.chart.build_chart`) and β :data:`TAPER_WIDTH`
-        times the largest move the edit makes near such faces: the edit fades out before the
-        surface folds away from its chart, so it never tears there, and where it moves little
-        there it changes almost nothing.
+        the distance along edges to the nearest untrusted face the kernel weighs (beyond a
+        thin part of the surface, :func:`~mi_shadeedit.geometry.chart.build_chart`) and β
+        :data:`TAPER_WIDTH` times the largest move the edit makes near such faces, but no
+        more than their distance to C: the edit fades out before the surface folds away from
+        its chart, so it never tears there; where it moves little there it changes almost
+        nothing; and C (a drag's B) is never tapered.
         """
         w = np.zeros(len(points))
         ok = np.isfinite(coords).all(axis=1)
@@ -121,7 +122,12 @@ class Placed:
         for _ in range(4):
             near = away < width
             width = TAPER_WIDTH * float(move[near].max(initial=0.0))
-        self.taper = width
+        # Never at the kernel's centre: a drag's B shows exactly what A showed (where the
+        # surface folds away from the chart closer than that, the taper may fold instead;
+        # the soundness report shows it).
+        centre = surface.project(np.asarray(self.edit.center, np.float64)[None])
+        at_centre = float(self.chart.untrusted_distance(centre, self.corner_away)[0])
+        self.taper = min(width, at_centre)
 
 
 _PLACED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -38,7 +38,7 @@ import numpy as np
 from ..errors import ShadeEditError
 from .chart import MeshChart, build_chart
 from .surface import Surface, SurfacePoints
-from .topology import MeshTopology
+from .topology import MeshTopology, angle_weighted_normals
 
 __all__ = [
     "MeshSurface",
@@ -245,7 +245,7 @@ class MeshSurface(Surface):
         edges and unreferenced vertices are allowed; at least one triangle must have an area.
     normals
         ``(V, 3)`` vertex normals, or None. Missing rows (None, NaN, zero) are computed from the
-        geometry (area-weighted); all are stored normalised.
+        geometry (angle-weighted, as Mitsuba computes them); all are stored normalised.
     name
         The mesh's name in messages.
     backend
@@ -364,8 +364,8 @@ class MeshSurface(Surface):
         return np.ascontiguousarray(f)
 
     def _make_normals(self, normals, cross: np.ndarray) -> np.ndarray:
-        if normals is None:
-            return _normals_from_cross(cross, self.faces, len(self.positions), (0.0, 0.0, 1.0))
+        if normals is None:  # Mitsuba's rule: angle-weighted
+            return angle_weighted_normals(self.positions, self.faces[self.live_faces])
         try:
             n = np.array(normals, dtype=np.float64)
         except (TypeError, ValueError):
@@ -379,7 +379,7 @@ class MeshSurface(Surface):
         ok = np.isfinite(length) & (length > 0)
         n[ok] /= length[ok, None]
         if not ok.all():
-            computed = _normals_from_cross(cross, self.faces, len(n), (0.0, 0.0, 1.0))
+            computed = angle_weighted_normals(self.positions, self.faces[self.live_faces])
             n[~ok] = computed[~ok]
         return np.ascontiguousarray(n)
 

@@ -184,9 +184,12 @@ class Sphere(Surface):
     def project(self, y: np.ndarray) -> SurfacePoints:
         c = np.asarray(self.center)
         d = np.asarray(y, dtype=np.float64) - c
-        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        # Scaled first, so that points as far as 1e300 do not overflow |Y - c|.
+        scale = np.abs(d).max(axis=-1, keepdims=True)
         with np.errstate(invalid="ignore", divide="ignore"):
-            p = np.where(n > 0, c + d * (self.radius / n), np.nan)
+            unit = d / scale
+            unit /= np.linalg.norm(unit, axis=-1, keepdims=True)
+            p = np.where(scale > 0, c + self.radius * unit, np.nan)
         return SurfacePoints(p)
 
     def normal(self, points: SurfacePoints) -> np.ndarray:
