@@ -10,14 +10,13 @@ loaded mesh itself, so any mesh file (OBJ, PLY, serialized) is editable. Mitsuba
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 
 import mitsuba as mi
 import numpy as np
 
 from .bsdf import EDITED_ATTRIBUTE, NORMAL_ATTRIBUTE, POSITION_ATTRIBUTE
 from .edits import Drag, Edits, LookupField
-from .edits.evaluate import changed_rows
+from .edits.field import changed_rows
 from .edits.lattice import Lattice
 from .errors import ShadeEditError
 from .geometry import Sphere, Surface, SurfacePoints
@@ -225,7 +224,6 @@ class EditableMesh(EditableShape):
         #: The sample lattices of the stack shown (object space), and recent stacks' ones.
         self.lattice = Lattice.empty()
         self._lattice_key: tuple = ()
-        self._lattices: OrderedDict[tuple, Lattice] = OrderedDict({(): self.lattice})
         #: Faces that show the vertex attributes instead of their lattice (a drag moving).
         self._fallback = np.zeros(0, np.int64)
         #: Where this mesh's records start in its material's table (set by the Session).
@@ -281,7 +279,7 @@ class EditableMesh(EditableShape):
             surface = self.surface
             rest = (surface.vertex_points() if hasattr(surface, "vertex_points")
                     else SurfacePoints(self.rest.copy()))
-            self._field = LookupField(surface, rest, self.rest_normals)
+            self._field = LookupField(surface, rest, self.rest_normals, self.faces)
         return self._field
 
     def apply(self, params, exact: bool = True) -> bool:
@@ -327,9 +325,7 @@ class EditableMesh(EditableShape):
                 or len(self._fallback) != fallback)
 
     # -------------------------------------------------------------- lattices
-    #: How many stacks keep their lattices (for undo, redo and a drag's base).
-    CACHED_LATTICES = 4
-    #: A drag in progress that reaches at most this many faces gets exact lattices at once.
+    #: A drag in progress that reaches at most this many faces gets its lattices at once.
     SMALL_REACH = 64
 
     def _faces_of(self, vertices: np.ndarray) -> np.ndarray:
@@ -347,54 +343,23 @@ class EditableMesh(EditableShape):
         mask[faces[_ranges(first, start[vertices + 1] - first)]] = True
         return np.flatnonzero(mask)
 
-    def _faces_reached(self, edit) -> np.ndarray:
-        from .lattices import faces_reached
-
-        return faces_reached(self.surface, self.faces, self.rest, edit)
-
     def _apply_lattice(self, state, exact: bool) -> None:
-        from .lattices import build
-
-        drags = self.edits.drags
-        if not drags:
-            self._set_lattice((), Lattice.empty(), np.zeros(0, np.int64))
+        if state.key == ():
+            self._set_lattice((), state.lattice, np.zeros(0, np.int64))
             return
-        key = state.key
-        cached = self._lattices.get(key)
-        if cached is not None and exact:
-            self._lattices.move_to_end(key)
-            self._set_lattice(key, cached, np.zeros(0, np.int64))
+        moving = None
+        if not exact and not state.exact:
+            moving = (self._faces_of(state.reached) if state.reached is not None
+                      else np.arange(len(self.faces)))
+            if len(moving) <= self.SMALL_REACH:
+                state = self.field.state(self.edits.drags, self.edits.mode, exact=True)
+        if state.exact:
+            self._set_lattice(state.key, state.lattice, np.zeros(0, np.int64))
             return
-        base = self._lattices.get(state.base_key) if state.base_key is not None else None
-        if base is not None:
-            if not exact:
-                # A drag moving: the faces at the vertices it moves show the vertex
-                # attributes until it rests, unless it reaches few.
-                moving = self._faces_of(state.reached) if state.reached is not None else \
-                    np.arange(len(self.faces))
-                if len(moving) > self.SMALL_REACH:
-                    self._set_lattice(state.base_key, base, moving)
-                    return
-            reached = self._faces_reached(drags[-1])
-            if not state.exact:
-                state = self.field.state(drags, self.edits.mode, exact=True)
-            fresh = build(self, drags, self.edits.mode, reached,
-                          state.p[self.faces[reached]], state.n[self.faces[reached]])
-            lattice = Lattice.merge(base.without(reached), fresh)
-        else:
-            if not exact:
-                self._set_lattice(self._lattice_key, self.lattice, np.arange(len(self.faces)))
-                return
-            if not state.exact:
-                state = self.field.state(drags, self.edits.mode, exact=True)
-            reached = np.unique(np.concatenate([self._faces_reached(e) for e in drags]))
-            lattice = build(self, drags, self.edits.mode, reached,
-                            state.p[self.faces[reached]], state.n[self.faces[reached]])
-        self._lattices[key] = lattice
-        while len(self._lattices) > self.CACHED_LATTICES:
-            oldest = next(k for k in self._lattices if k != ())  # the empty one always stays
-            del self._lattices[oldest]
-        self._set_lattice(key, lattice, np.zeros(0, np.int64))
+        # A drag moving: the faces at the vertices it moves show the vertex attributes until
+        # it rests; the others keep the lattices of the stack below it.
+        base = self.field.state(self.edits.drags[:-1], self.edits.mode, exact=True)
+        self._set_lattice(base.key, base.lattice, moving)
 
     def _set_lattice(self, key, lattice: Lattice, fallback: np.ndarray) -> None:
         if lattice is not self.lattice:

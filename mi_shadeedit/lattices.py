@@ -1,10 +1,10 @@
 """Sample lattices of edited meshes, as the ``shadeedit`` material's tables.
 
 :mod:`.edits.lattice` decides where the lookup needs more samples than a triangle's corners
-and computes them (object space). This module finds the faces an edit touches, and turns the
-lattices of every mesh sharing a material into that material's two tables: one record per
-refined face (its resolution, first sample, jump threshold and world-space barycentric frame)
-and the world-space samples. A refined face's flag is 2 + its record's index.
+and computes them (object space, :mod:`.edits.field`). This module turns the lattices of a
+mesh into its part of its material's two tables: one record per refined face (its
+resolution, first sample, jump threshold and world-space barycentric frame) and the
+world-space samples. A refined face's flag is 2 + its record's index.
 """
 
 from __future__ import annotations
@@ -12,73 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .bsdf import LATTICE_RECORD, LATTICE_SAMPLE
-from .edits.lattice import Lattice, jump_threshold, refine
-from .geometry.mesh import closest_points_on_triangles
-
-
-def triangle_distance(corners: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Distance from the point ``q`` ``(3,)`` to each triangle ``(K, 3, 3)``."""
-    if not len(corners):
-        return np.zeros(0)
-    qq = np.broadcast_to(np.asarray(q, np.float64), (len(corners), 3))
-    p, _ = closest_points_on_triangles(qq, corners[:, 0], corners[:, 1], corners[:, 2])
-    return np.linalg.norm(p - qq, axis=1)
-
-
-def faces_reached(surface, faces: np.ndarray, rest: np.ndarray, edit) -> np.ndarray:
-    """The faces with a point the edit's kernel may weigh (a superset, sorted).
-
-    On a mesh, the chart's faces whose chart triangle comes within the radius of the
-    kernel's centre (chart distance), or whose triangle does in space (the straight and
-    geodesic distances, never shorter); elsewhere (a mesh edited as a sphere), the mesh's
-    faces within the radius in space.
-    """
-    from .edits.evaluate import place
-    from .edits.weights import reach
-
-    radius = reach(edit.kernel, edit.radius)
-    placed = place(edit, surface)
-    chart = placed.chart
-    if hasattr(chart, "faces"):
-        if not np.isfinite(radius):
-            return chart.faces
-        if placed.distance == "surface":
-            tri = np.concatenate([chart.corners, np.zeros((*chart.corners.shape[:2], 1))], 2)
-            q = np.append(placed.center[:2], 0.0)
-        else:
-            tri = surface.positions[surface.faces[chart.faces]]
-            q = np.asarray(edit.center, np.float64)
-        return chart.faces[triangle_distance(tri, q) < radius * (1 + 1e-9)]
-    tri = rest[faces]
-    if not np.isfinite(radius):
-        return np.arange(len(faces))
-    return np.flatnonzero(triangle_distance(tri, np.asarray(edit.center)) < radius * 1.001)
-
-
-def build(editable, edits, mode: str, reached: np.ndarray, corners_p: np.ndarray,
-          corners_n: np.ndarray) -> Lattice:
-    """Lattices of the faces ``reached``, for the stack ``edits`` of ``editable``."""
-    from .edits.evaluate import lookup
-    from .geometry import SurfacePoints
-
-    surface = editable.surface
-    rest = editable.rest
-    faces = editable.faces
-
-    def evaluate(face, bary):
-        p = np.einsum("ij,ijk->ik", bary, rest[faces[face]])
-        if not hasattr(surface, "faces"):  # a sphere: its surface points, projected
-            points = SurfacePoints(surface.project(p).p)
-        else:
-            points = SurfacePoints(p, face.copy(), bary.copy())
-        looked = lookup(edits, points, surface, mode)
-        return looked.p, surface.normal(looked)
-
-    corners = rest[faces[reached]]
-    edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
-                   for a, b in ((0, 1), (1, 2), (2, 0))], axis=0) if len(reached) else \
-        np.zeros(0)
-    return refine(reached, corners_p, corners_n, evaluate, edge, surface.size)
+from .edits.lattice import Lattice, jump_threshold
 
 
 def records(lattice: Lattice, world: np.ndarray, faces: np.ndarray, to_world: np.ndarray,

@@ -164,7 +164,7 @@ def test_paper_mode_drags_default_to_the_papers_kernel():
 def test_a_drag_in_progress_never_evaluates_its_stack_from_scratch(monkeypatch):
     # Every move of the newest drag extends the cached state of the older ones; none may be
     # evicted while the drag moves (that made each move of a 16-drag stack cost 10x).
-    from mi_shadeedit.edits.evaluate import LookupField
+    from mi_shadeedit.edits.field import LookupField
 
     s = se.Session(SPHERE_XML, width=32, height=32)
     rng = np.random.default_rng(3)
@@ -174,12 +174,13 @@ def test_a_drag_in_progress_never_evaluates_its_stack_from_scratch(monkeypatch):
         b = a + 0.05 * rng.normal(size=3)
         s.drag(a, b / np.linalg.norm(b), radius=0.3)
     full = []
-    real = LookupField._full
-    monkeypatch.setattr(LookupField, "_full", lambda self, key: full.append(key) or
-                        real(self, key))
+    real = LookupField._extend
+    # Each move extends the cached 16-drag stack by its newest drag: one extension a move.
+    monkeypatch.setattr(LookupField, "_extend", lambda self, base, key, exact: full.append(
+        len(base.key) - 1) or real(self, base, key, exact))
     source = s.editable().rest[100]
     drag = s.begin_drag(source, radius=0.3)
     for t in np.linspace(0.01, 0.1, 12):
         drag.preview(s.surface.project_np([source + (t, 0, t)])[0])
     drag.commit()
-    assert full == []
+    assert full and set(full) == {16}, full

@@ -11,14 +11,7 @@ Every edit kind is a warp in a chart around its origin (:mod:`.base`); this modu
 any of them and knows no kind. An edit reaches only the points its kernel weighs, and only
 those need the costly part, the walk along the surface.
 
-:class:`LookupField` keeps L and the normal there at every vertex, for the stacks the session
-shows. While the newest edit changes (a drag in progress follows the pointer), a state is
-made from its base, the stack without the newest edit, in time that depends on the newest
-edit's reach only: on a mesh the points the newest edit reaches are moved by it, and the
-base's stored lookup is *folded* in, interpolated at where they went (exact wherever the
-older edits are affine across a triangle, always for the first edit). :meth:`LookupField.exact`
-then recomputes those rows through every edit, exactly; what the renderer finally shows, and
-every saved image, is exact.
+The lookup as the renderer shows it, per vertex and per lattice, is :mod:`.field`'s.
 """
 
 from __future__ import annotations
@@ -93,6 +86,25 @@ class Placed:
                 w[ok] *= t * t * (3 - 2 * t)
         return w
 
+    def faces_reached(self, surface: Surface) -> np.ndarray:
+        """The chart's faces with a point the kernel may weigh (a superset, sorted): those
+        with a corner closer to C than the radius plus their own longest edge (in the chart
+        for the chart distance, in space for the straight and geodesic ones, never
+        shorter)."""
+        chart, edit = self.chart, self.edit
+        radius = kernel_reach(edit.kernel, edit.radius)
+        if not np.isfinite(radius):
+            return chart.faces
+        if self.distance == "surface":
+            corners = chart.corners
+            d = np.linalg.norm(corners - self.center[:2], axis=2)
+        else:
+            corners = surface.positions[surface.faces[chart.faces]]
+            d = np.linalg.norm(corners - np.asarray(edit.center), axis=2)
+        edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
+                       for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
+        return chart.faces[d.min(axis=1) < radius * (1 + 1e-9) + edge]
+
     def prepare_taper(self, surface: Surface) -> None:
         """Set the taper (see :meth:`weights`): its sources are the untrusted faces the
         kernel weighs (there the warp would tear), its width β starts from the largest move
@@ -133,6 +145,48 @@ class Placed:
 _PLACED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: Placed edits kept per surface (a drag in progress makes one per move).
 PLACED_CACHE = 64
+#: Per surface, each edit's footprint: a ball in space holding every point it moves. Kept
+#: for every edit ever placed (four numbers each), so that an edit far from some points
+#: never needs its chart again for them (a long session's old edits, their charts evicted).
+_FOOTPRINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def footprint(edit: Edit, surface: Surface) -> tuple[np.ndarray, float]:
+    """A ball ``(centre, radius)`` in space outside which the edit moves nothing (made when
+    first asked for, kept for good)."""
+    known = _FOOTPRINTS.setdefault(surface, {})
+    hit = known.get(edit)
+    if hit is None:
+        hit = known[edit] = _footprint(place(edit, surface), surface)
+    return hit
+
+
+def _footprint(placed: Placed, surface: Surface) -> tuple[np.ndarray, float]:
+    edit = placed.edit
+    if not np.isfinite(kernel_reach(edit.kernel, edit.radius)):
+        return np.asarray(edit.origin, np.float64), np.inf
+    if placed.distance != "surface" or not hasattr(placed.chart, "faces"):
+        # d >= |X - C| for the straight, geodesic and great-circle distances.
+        return np.asarray(edit.center, np.float64), edit.radius * (1 + 1e-9)
+    # The chart's vertices within the radius (and a triangle's reach more) of C in the chart.
+    chart = placed.chart
+    topo = chart.topology
+    d = np.linalg.norm(chart.vertex_coords - placed.center[:2], axis=1)
+    slack = 2 * float(np.max(np.linalg.norm(np.diff(chart.corners, axis=1), axis=2),
+                             initial=0.0))
+    inside = chart.vertices[d < edit.radius + slack]
+    centre = np.asarray(edit.center, np.float64)
+    far = np.linalg.norm(topo.positions[inside] - centre, axis=1).max(initial=0.0)
+    return centre, float(far) + slack + 1e-12 * surface.size
+
+
+def _outside(edit: Edit, points: SurfacePoints, surface: Surface) -> np.ndarray | None:
+    """Indices of ``points`` the edit may move (None: all of them, or not known cheaply)."""
+    centre, radius = footprint(edit, surface)
+    if not np.isfinite(radius):
+        return None
+    d = points.p - centre
+    return np.flatnonzero(np.einsum("ij,ij->i", d, d) <= radius * radius)
 
 
 def place(edit: Edit, surface: Surface) -> Placed:
@@ -207,9 +261,15 @@ def warp(edit: Edit, points: SurfacePoints, surface: Surface) -> SurfacePoints:
     X exactly (not a round trip through the chart) where the weight vanishes keeps the rest of
     the object bit for bit unchanged.
     """
-    placed = place(edit, surface)
     out = points.copy()
-    index = np.flatnonzero(placed.chart.covers(points))
+    inside = _outside(edit, points, surface)
+    if inside is not None and not len(inside):
+        return out  # too far for the edit to reach: not even its chart is needed
+    placed = place(edit, surface)
+    candidates = points if inside is None else points.take(inside)
+    index = np.flatnonzero(placed.chart.covers(candidates))
+    if inside is not None:
+        index = inside[index]
     if not len(index):
         return out
     sub = points.take(index)
@@ -246,6 +306,9 @@ def lookup_paper(edits, points: SurfacePoints, surface: Surface) -> SurfacePoint
     edits = list(edits)
     moves = []
     for edit in edits:
+        inside = _outside(edit, points, surface)
+        if inside is not None and not len(inside):
+            continue
         placed = place(edit, surface)
         coords = placed.chart.coords(points)
         w = placed.weights(points, coords, surface)
@@ -282,215 +345,3 @@ def lookup(edits, points: SurfacePoints, surface: Surface, mode: str = "sequenti
     """L(X) at surface points, exactly, for a stack (oldest first) in ``mode``."""
     fn = lookup_sequential if mode == "sequential" else lookup_paper
     return fn(list(edits), points, surface)
-
-
-# ----------------------------------------------------------------- per-vertex states
-@dataclass
-class _State:
-    """The lookup of one edit stack at every vertex: positions and normals there."""
-
-    key: tuple
-    p: np.ndarray
-    n: np.ndarray
-    #: The stack without its newest edit, and the vertices where this state differs from
-    #: that one's (None: computed from scratch).
-    base_key: tuple | None = None
-    reached: np.ndarray | None = None
-    #: Rows computed by folding the base in (not yet through every edit exactly).
-    folded: np.ndarray | None = None
-
-    @property
-    def exact(self) -> bool:
-        return self.folded is None or len(self.folded) == 0
-
-
-class LookupField:
-    """L(X) and the normal there at every vertex of ``surface``, for any edit stack.
-
-    Parameters
-    ----------
-    surface
-        The surface the lookups lie on.
-    rest
-        The vertices X as surface points.
-    rest_normals
-        The shape's own vertex normals: an unedited vertex keeps its normal bit for bit.
-    """
-
-    #: How many recent edit stacks keep their lookup (besides the unedited one).
-    CACHED_STATES = 3
-
-    def __init__(self, surface: Surface, rest: SurfacePoints, rest_normals: np.ndarray):
-        self.surface = surface
-        self.rest = rest
-        empty = _State((), rest.p, np.asarray(rest_normals, np.float64))
-        self._cache: dict[tuple, _State] = {(): empty}
-        self._recent: list[tuple] = []  # cached stacks but the empty one, oldest use first
-        self._vertex_index = None
-
-    def evaluate(self, drags, mode: str = "sequential", exact: bool = True):
-        """Looked-up positions and normals ``(V, 3)`` for the stack ``drags`` (oldest first)."""
-        state = self.state(drags, mode, exact)
-        return state.p, state.n
-
-    def state(self, drags, mode: str = "sequential", exact: bool = True) -> _State:
-        """The cached lookup state of a stack (see :func:`changed_rows`).
-
-        With ``exact`` false a state made from its base may fold the base in (fast, see the
-        module notes); with ``exact`` its rows are all evaluated through every edit.
-        """
-        key = (mode, *drags) if drags else ()
-        state = self._state(key)
-        if exact and not state.exact:
-            state = self._make_exact(state)
-        return state
-
-    def reachable(self, edit: Edit) -> np.ndarray:
-        """Indices of the vertices the edit may weigh (a superset): on a mesh the chart's
-        vertices within the kernel's radius of its centre in the chart (all of the chart's
-        for a straight or geodesic distance)."""
-        placed = place(edit, self.surface)
-        chart = placed.chart
-        vertices = getattr(chart, "mesh_vertices", None)
-        if vertices is None:
-            return np.flatnonzero(chart.covers(self.rest))
-        within = None
-        if placed.distance == "surface" and np.isfinite(kernel_reach(edit.kernel, edit.radius)):
-            within = edit.radius * (1 + 1e-9)
-        candidates = vertices(placed.center, within)
-        return candidates[chart.covers(self.rest.take(candidates))]
-
-    def point_normals(self, points: SurfacePoints, index: np.ndarray) -> np.ndarray:
-        """Normals at looked-up points of the vertices ``index``; unmoved ones keep theirs."""
-        rest_normals = self._cache[()].n
-        if not len(index):
-            return np.zeros((0, 3))
-        n = self.surface.normal(points)
-        unmoved = np.all(points.p == self.rest.p[index], axis=1)
-        n[unmoved] = rest_normals[index[unmoved]]
-        return n
-
-    # ------------------------------------------------------------ caching
-    def _state(self, key: tuple) -> _State:
-        if key in self._cache:
-            self._touch(key)
-            return self._cache[key]
-        mode, drags = key[0], key[1:]
-        base_key = (mode, *drags[:-1]) if len(drags) > 1 else ()
-        if base_key in self._cache:
-            self._touch(base_key)  # the base of a drag in progress stays cached
-            state = self._extend(self._cache[base_key], key)
-        else:
-            state = self._full(key)
-        self._remember(state)
-        return state
-
-    def _touch(self, key: tuple) -> None:
-        if key != ():
-            self._recent.remove(key)
-            self._recent.append(key)
-
-    def _remember(self, state: _State) -> None:
-        # Least recently used go first: the base of a drag in progress is used by every move,
-        # so it stays, with the last few stacks for undo and redo. Each state holds 48 bytes
-        # a vertex (48 MB at 1e6 vertices): few are kept. The empty stack always stays.
-        self._cache[state.key] = state
-        if state.key in self._recent:
-            self._recent.remove(state.key)
-        self._recent.append(state.key)
-        while len(self._recent) > self.CACHED_STATES:
-            old = self._recent.pop(0)
-            self._cache.pop(old, None)
-
-    def _full(self, key: tuple) -> _State:
-        mode, drags = key[0], key[1:]
-        index = self._touched(drags)
-        sub = lookup(drags, self.rest.take(index), self.surface, mode)
-        p, n = self._cache[()].p.copy(), self._cache[()].n.copy()
-        p[index] = sub.p
-        n[index] = self.point_normals(sub, index)
-        return _State(key, p, n)
-
-    def _touched(self, drags) -> np.ndarray:
-        """Vertices any of ``drags`` may reach (in sequential mode, after the newer ones
-        moved them: the union of the charts, which hold every point an edit looks up)."""
-        if not drags:
-            return np.zeros(0, np.int64)
-        mask = np.zeros(len(self.rest), bool)
-        for edit in drags:
-            mask[self.reachable(edit)] = True
-        return np.flatnonzero(mask)
-
-    def _extend(self, base: _State, key: tuple) -> _State:
-        """The stack ``key`` from the state of all but its newest edit."""
-        mode, drags = key[0], key[1:]
-        newest = drags[-1]
-        candidates = self.reachable(newest)
-        placed = place(newest, self.surface)
-        sub = self.rest.take(candidates)
-        coords = placed.chart.coords(sub)
-        w = placed.weights(sub, coords, self.surface)
-        moved, carried = carry(placed, sub, coords, w)
-        reached = candidates[moved]
-        p, n = base.p.copy(), base.n.copy()
-        if not len(reached):
-            return _State(key, p, n, base.key, reached, base.folded)
-        if mode == "paper" or len(drags) > 1 and not self.surface.can_fold:
-            # Exact: the older edits run on just these points.
-            looked = lookup(drags, self.rest.take(reached), self.surface, mode)
-            p[reached] = looked.p
-            n[reached] = self.point_normals(looked, reached)
-            folded = base.folded
-        elif base.key == ():
-            # The first edit: its own result is exact.
-            p[reached] = carried.p
-            n[reached] = self.point_normals(carried, reached)
-            folded = base.folded
-        else:
-            p[reached], n[reached] = self.surface.fold(carried, base.p, base.n)
-            folded = reached if base.folded is None else _union(base.folded, reached,
-                                                                  len(self.rest))
-        return _State(key, p, n, base.key, reached, folded)
-
-    def _make_exact(self, state: _State) -> _State:
-        """A new state for ``state``'s stack with its folded rows evaluated through every
-        edit; it replaces ``state`` in the cache."""
-        mode, drags = state.key[0], state.key[1:]
-        rows = state.folded
-        looked = lookup(drags, self.rest.take(rows), self.surface, mode)
-        p, n = state.p.copy(), state.n.copy()
-        p[rows] = looked.p
-        n[rows] = self.point_normals(looked, rows)
-        reached = rows if state.reached is None else _union(state.reached, rows, len(self.rest))
-        exact = _State(state.key, p, n, state.base_key, reached)
-        self._cache[state.key] = exact
-        return exact
-
-
-def changed_rows(old: _State | None, new: _State) -> np.ndarray | None:
-    """Vertices where ``new`` may differ from ``old``, from what each was extended from.
-
-    A drag in progress moves (both extend one base: the union of their reached vertices), a
-    new edit on top, or the newest one taken back. None: not related that way (compare all).
-    """
-    if old is None:
-        return None
-    if old.key == new.key and old is new:
-        return np.zeros(0, np.int64)
-    if new.reached is not None and new.base_key == old.key:
-        return new.reached
-    if old.reached is not None and old.base_key == new.key:
-        return old.reached
-    if (new.reached is not None and old.reached is not None
-            and new.base_key == old.base_key):
-        n = max(int(old.reached.max(initial=-1)), int(new.reached.max(initial=-1))) + 1
-        return _union(old.reached, new.reached, n)
-    return None
-
-
-def _union(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
-    """Sorted union of two index arrays below ``n`` (a mask: cheaper than sorting here)."""
-    mask = np.zeros(n, bool)
-    mask[a] = True
-    mask[b] = True
-    return np.flatnonzero(mask)

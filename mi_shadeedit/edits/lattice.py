@@ -23,6 +23,7 @@ the renderer's buffers.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,12 +55,19 @@ def index(res, i, j):
     return j * (res + 1) - (j * (j - 1)) // 2 + i
 
 
-def lattice_bary(res: int) -> np.ndarray:
-    """``(count(res), 3)`` barycentrics of the lattice points, in sample order."""
+@functools.lru_cache(maxsize=16)
+def _lattice_bary(res: int) -> np.ndarray:
     jj, ii = np.meshgrid(np.arange(res + 1), np.arange(res + 1), indexing="ij")
     keep = ii + jj <= res
     i, j = ii[keep], jj[keep]  # row-major in j: exactly the sample order
-    return np.stack([res - i - j, i, j], 1) / res
+    out = np.stack([res - i - j, i, j], 1) / res
+    out.flags.writeable = False
+    return out
+
+
+def lattice_bary(res: int) -> np.ndarray:
+    """``(count(res), 3)`` barycentrics of the lattice points, in sample order."""
+    return _lattice_bary(int(res))
 
 
 def locate(res: int, bary: np.ndarray):
@@ -143,6 +151,7 @@ def sample_at(lattice: Lattice, face: np.ndarray, bary: np.ndarray, edge: np.nda
     return p_out, n_out
 
 
+@functools.lru_cache(maxsize=16)
 def _test_bary(res: int) -> np.ndarray:
     """Where a lattice of resolution ``res`` is checked: the points the next resolution
     adds (every sub-edge's midpoint) and every sub-triangle's centre."""
@@ -155,6 +164,7 @@ def _test_bary(res: int) -> np.ndarray:
     return np.concatenate([new, np.array(centres).reshape(-1, 3)])
 
 
+@functools.lru_cache(maxsize=16)
 def _subtriangles(res: int) -> np.ndarray:
     """``(res², 3)`` sample indices of the sub-triangles of a lattice."""
     out = []

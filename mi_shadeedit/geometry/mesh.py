@@ -122,6 +122,15 @@ def closest_points_on_triangles(
     return p, bary
 
 
+def triangle_distance(corners: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Distance from the point ``q`` ``(3,)`` to each triangle ``(K, 3, 3)``."""
+    if not len(corners):
+        return np.zeros(0)
+    qq = np.broadcast_to(np.asarray(q, np.float64), (len(corners), 3))
+    p, _ = closest_points_on_triangles(qq, corners[:, 0], corners[:, 1], corners[:, 2])
+    return np.linalg.norm(p - qq, axis=1)
+
+
 def _normals_from_cross(cross: np.ndarray, faces: np.ndarray, n_vertices: int, fallback):
     corner = faces.ravel()
     total = np.stack(

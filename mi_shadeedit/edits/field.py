@@ -1,0 +1,321 @@
+r"""The lookup of an edit stack on a mesh, as the renderer shows it: per vertex and per lattice.
+
+A :class:`LookupField` keeps, for the stacks a session shows, L and the normal there at every
+vertex, and the sample lattices of the faces where the corners' interpolation is not the
+lookup (:mod:`.lattice`). Together they are the lookup the renderer interpolates.
+
+Sequential stacks are built one edit at a time, each on the stored lookup of the stack below
+it (*folding*): :math:`L_n(X) = L_{n-1}(W_n(X))` with W_n exact (a walk in its chart) and
+:math:`L_{n-1}` read from its stored vertices and lattices, by the renderer's own rule, at
+the surface point W_n(X). A step therefore costs what the newest edit reaches, however many
+edits lie below it, and it is exact to the lattices' tolerance: the older edits are what the
+user saw. The first edit on an unedited mesh is exact outright. A stack whose states are not
+kept (after loading an edit file, or undoing far back) is rebuilt the same way from the
+longest kept one, so it is the same lookup, bit for bit, however it was reached.
+
+Paper-mode stacks (the literal sum of equation (1)) do not compose: they are evaluated
+through every edit at each point.
+
+A state made for a drag in progress (``exact=False``) has its vertices but no lattices yet;
+asking for it exactly later adds them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import Surface, SurfacePoints
+from .base import Edit
+from .evaluate import carry, lookup, place, warp
+from .lattice import Lattice, refine, sample_at
+from .weights import reach as kernel_reach
+
+__all__ = ["LookupField", "State", "changed_rows"]
+
+
+@dataclass(eq=False)
+class State:
+    """The lookup of one edit stack: positions and normals at every vertex, and lattices.
+
+    Attributes
+    ----------
+    key
+        ``(mode, *edits)``; ``()`` for no edit.
+    p, n
+        ``(V, 3)`` looked-up positions and unit normals (object space).
+    lattice
+        The sample lattices, or None where not made yet (a drag in progress).
+    base_key
+        The stack without its newest edit (None: not made from it).
+    reached
+        Vertices where this state differs from the base's.
+    faces
+        Faces whose lookup may differ from the base's (the newest edit reaches them; made
+        with the lattices).
+    """
+
+    key: tuple
+    p: np.ndarray
+    n: np.ndarray
+    lattice: Lattice | None
+    base_key: tuple | None = None
+    reached: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+    @property
+    def exact(self) -> bool:
+        """Whether its lattices are made."""
+        return self.lattice is not None
+
+
+class LookupField:
+    """L and the normal there, per vertex and per lattice, for any stack of edits.
+
+    Parameters
+    ----------
+    surface
+        The surface the lookups lie on.
+    rest
+        The vertices X as surface points.
+    rest_normals
+        The shape's own vertex normals: an unedited vertex keeps its normal bit for bit.
+    faces
+        ``(F, 3)`` the mesh's triangles (lattices are per triangle).
+    """
+
+    #: How many recent stacks keep their lookup (besides the unedited one).
+    CACHED_STATES = 4
+
+    def __init__(self, surface: Surface, rest: SurfacePoints, rest_normals: np.ndarray,
+                 faces: np.ndarray):
+        self.surface = surface
+        self.rest = rest
+        self.faces = np.asarray(faces, np.int64)
+        corners = rest.p[self.faces]
+        #: Each triangle's longest edge (the lattices' jump rule).
+        self.edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
+                            for a, b in ((0, 1), (1, 2), (2, 0))], axis=0) if len(faces) \
+            else np.zeros(0)
+        empty = State((), rest.p, np.asarray(rest_normals, np.float64), Lattice.empty())
+        self._cache: dict[tuple, State] = {(): empty}
+        self._recent: list[tuple] = []  # cached stacks but the empty one, oldest use first
+
+    # ------------------------------------------------------------ interface
+    def evaluate(self, drags, mode: str = "sequential", exact: bool = True):
+        """Looked-up positions and normals ``(V, 3)`` for the stack ``drags`` (oldest first)."""
+        state = self.state(drags, mode, exact)
+        return state.p, state.n
+
+    def state(self, drags, mode: str = "sequential", exact: bool = True) -> State:
+        """The lookup of a stack (kept for the next few asks; see :func:`changed_rows`).
+
+        With ``exact`` false its lattices may be left out (a drag in progress: the faces
+        the newest edit reaches then show their corners' interpolation).
+        """
+        key = (mode, *drags) if drags else ()
+        cached = self._cache.get(key)
+        if cached is not None:
+            self._touch(key)
+            if exact and not cached.exact:
+                cached = self._add_lattices(cached)
+            return cached
+        if mode == "paper":
+            state = self._paper(key)
+        else:
+            # From the longest stack below this one that is kept, one edit at a time.
+            start = len(drags) - 1
+            while start > 0 and (mode, *drags[:start]) not in self._cache:
+                start -= 1
+            base = self._cache[(mode, *drags[:start])] if start else self._cache[()]
+            for k in range(start + 1, len(drags) + 1):
+                if not base.exact:
+                    base = self._add_lattices(base)
+                last = k == len(drags)
+                base = self._extend(base, (mode, *drags[:k]), exact or not last)
+                self._remember(base)
+            state = base
+        self._remember(state)
+        return state
+
+    def reachable(self, edit: Edit) -> np.ndarray:
+        """Indices of the vertices the edit may weigh (a superset): on a mesh the chart's
+        vertices within the kernel's radius of its centre in the chart (all of the chart's
+        for a straight or geodesic distance)."""
+        placed = place(edit, self.surface)
+        chart = placed.chart
+        vertices = getattr(chart, "mesh_vertices", None)
+        if vertices is None:
+            return np.flatnonzero(chart.covers(self.rest))
+        within = None
+        if placed.distance == "surface" and np.isfinite(kernel_reach(edit.kernel, edit.radius)):
+            within = edit.radius * (1 + 1e-9)
+        candidates = vertices(placed.center, within)
+        return candidates[chart.covers(self.rest.take(candidates))]
+
+    def faces_reached(self, edit: Edit) -> np.ndarray:
+        """The faces with a point the edit may weigh (a superset, sorted)."""
+        from ..geometry.mesh import triangle_distance
+
+        placed = place(edit, self.surface)
+        if hasattr(placed.chart, "faces"):
+            return placed.faces_reached(self.surface)
+        # A mesh edited as a sphere: its triangles within the radius in space (the straight
+        # and great-circle distances are never shorter).
+        radius = kernel_reach(edit.kernel, edit.radius)
+        if not np.isfinite(radius):
+            return np.arange(len(self.faces))
+        tri = self.rest.p[self.faces]
+        return np.flatnonzero(triangle_distance(tri, np.asarray(edit.center)) < radius * 1.001)
+
+    def point_normals(self, points: SurfacePoints, index: np.ndarray) -> np.ndarray:
+        """Normals at looked-up points of the vertices ``index``; unmoved ones keep theirs."""
+        rest_normals = self._cache[()].n
+        if not len(index):
+            return np.zeros((0, 3))
+        n = self.surface.normal(points)
+        unmoved = np.all(points.p == self.rest.p[index], axis=1)
+        n[unmoved] = rest_normals[index[unmoved]]
+        return n
+
+    # ------------------------------------------------------------ folding
+    def fold(self, points: SurfacePoints, base: State) -> tuple[np.ndarray, np.ndarray]:
+        r"""The stored lookup of ``base`` at surface points: its vertices' values blended in
+        each triangle, or its lattice where the triangle has one (the renderer's rule)."""
+        if base.key == ():  # nothing below: the surface itself
+            return points.p.copy(), self.surface.normal(points)
+        p, n = self.surface.fold(points, base.p, base.n)
+        lattice = base.lattice
+        if lattice is not None and len(lattice):
+            fine = np.flatnonzero(np.isin(points.face, lattice.faces))
+            if len(fine):
+                face = points.face[fine]
+                p[fine], n[fine] = sample_at(lattice, face, points.bary[fine],
+                                             self.edge[face])
+        return p, n
+
+    def _extend(self, base: State, key: tuple, exact: bool) -> State:
+        """The stack ``key`` from ``base``, the state of all but its newest edit."""
+        mode, drags = key[0], key[1:]
+        newest = drags[-1]
+        candidates = self.reachable(newest)
+        placed = place(newest, self.surface)
+        sub = self.rest.take(candidates)
+        coords = placed.chart.coords(sub)
+        moved, carried = carry(placed, sub, coords, placed.weights(sub, coords, self.surface))
+        reached = candidates[moved]
+        p, n = base.p.copy(), base.n.copy()
+        if len(reached):
+            if self.surface.can_fold:
+                if base.key == ():
+                    p[reached], n[reached] = carried.p, self.point_normals(carried, reached)
+                else:
+                    p[reached], n[reached] = self.fold(carried, base)
+            else:  # a sphere: its lookup is cheap, evaluated through every edit
+                looked = lookup(drags, self.rest.take(reached), self.surface, mode)
+                p[reached], n[reached] = looked.p, self.point_normals(looked, reached)
+        state = State(key, p, n, None, base.key, reached)
+        return self._add_lattices(state, base) if exact else state
+
+    def _add_lattices(self, state: State, base: State | None = None) -> State:
+        """``state`` with its lattices: the base's, those of the faces the newest edit
+        reaches made anew (kept in the cache in its place)."""
+        if state.key == ():
+            return state
+        mode, drags = state.key[0], state.key[1:]
+        if base is None:
+            base = self.state(drags[:-1], mode, exact=True) if len(drags) > 1 else \
+                self._cache[()]
+        newest = drags[-1]
+        faces = self.faces_reached(newest)
+        surface, rest, all_faces = self.surface, self.rest, self.faces
+
+        def evaluate(face, bary):
+            x = np.einsum("ij,ijk->ik", bary, rest.p[all_faces[face]])
+            if not surface.can_fold:  # a sphere: through every edit, on the sphere
+                looked = lookup(drags, SurfacePoints(surface.project(x).p), surface, mode)
+                return looked.p, surface.normal(looked)
+            moved = warp(newest, SurfacePoints(x, face.copy(), bary.copy()), surface)
+            return self.fold(moved, base)
+
+        corners = all_faces[faces]
+        fresh = refine(faces, state.p[corners], state.n[corners], evaluate, self.edge[faces],
+                       surface.size)
+        lattice = Lattice.merge(base.lattice.without(faces), fresh)
+        exact = State(state.key, state.p, state.n, lattice, state.base_key, state.reached,
+                      faces)
+        if state.key in self._cache:
+            self._cache[state.key] = exact
+        return exact
+
+    def _paper(self, key: tuple) -> State:
+        """A paper-mode stack, through every edit at each point (it does not compose)."""
+        mode, drags = key[0], key[1:]
+        mask = np.zeros(len(self.rest), bool)
+        faces = np.zeros(len(self.faces), bool)
+        for edit in drags:
+            mask[self.reachable(edit)] = True
+            faces[self.faces_reached(edit)] = True
+        index = np.flatnonzero(mask)
+        looked = lookup(drags, self.rest.take(index), self.surface, mode)
+        p, n = self._cache[()].p.copy(), self._cache[()].n.copy()
+        p[index], n[index] = looked.p, self.point_normals(looked, index)
+        surface, rest, all_faces = self.surface, self.rest, self.faces
+        faces = np.flatnonzero(faces)
+
+        def evaluate(face, bary):
+            x = np.einsum("ij,ijk->ik", bary, rest.p[all_faces[face]])
+            points = (SurfacePoints(x, face.copy(), bary.copy()) if surface.can_fold
+                      else SurfacePoints(surface.project(x).p))
+            out = lookup(drags, points, surface, mode)
+            return out.p, surface.normal(out)
+
+        corners = all_faces[faces]
+        lattice = refine(faces, p[corners], n[corners], evaluate, self.edge[faces],
+                         surface.size)
+        return State(key, p, n, lattice)
+
+    # ------------------------------------------------------------ caching
+    def _touch(self, key: tuple) -> None:
+        if key != () and key in self._recent:
+            self._recent.remove(key)
+            self._recent.append(key)
+
+    def _remember(self, state: State) -> None:
+        # Least recently used go first: the base of a drag in progress is used by every move,
+        # so it stays, with the last few stacks for undo and redo. Each state holds 48 bytes
+        # a vertex (48 MB at 1e6 vertices) and its lattices: few are kept. The empty stack
+        # always stays.
+        if state.key == ():
+            return
+        self._cache[state.key] = state
+        if state.key in self._recent:
+            self._recent.remove(state.key)
+        self._recent.append(state.key)
+        while len(self._recent) > self.CACHED_STATES:
+            old = self._recent.pop(0)
+            self._cache.pop(old, None)
+
+
+def changed_rows(old: State | None, new: State) -> np.ndarray | None:
+    """Vertices where ``new`` may differ from ``old``, from what each was extended from.
+
+    A drag in progress moves (both extend one base: the union of their reached vertices), a
+    new edit on top, or the newest one taken back. None: not related that way (compare all).
+    """
+    if old is None:
+        return None
+    if old.key == new.key:
+        return np.zeros(0, np.int64) if old.p is new.p else None
+    if new.reached is not None and new.base_key == old.key:
+        return new.reached
+    if old.reached is not None and old.base_key == new.key:
+        return old.reached
+    if (new.reached is not None and old.reached is not None
+            and new.base_key == old.base_key):
+        mask = np.zeros(len(new.p), bool)
+        mask[old.reached] = True
+        mask[new.reached] = True
+        return np.flatnonzero(mask)
+    return None
