@@ -369,15 +369,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # ---------------------------------------------------------------------- main
-def _interrupted(e: BaseException) -> bool:
-    """Whether ``e`` wraps a KeyboardInterrupt (Dr.Jit re-raises one from a Python callback)."""
+def _signalled(e: BaseException) -> BaseException | None:
+    """The KeyboardInterrupt or :class:`Terminated` that ``e`` wraps, if any (Dr.Jit re-raises
+    a signal's exception from inside a custom operation as a RuntimeError caused by it)."""
     seen = set()
     while e is not None and id(e) not in seen:
-        if isinstance(e, KeyboardInterrupt):
-            return True
+        if isinstance(e, (KeyboardInterrupt, Terminated)):
+            return e
         seen.add(id(e))
         e = e.__cause__ or e.__context__
-    return False
+    return None
 
 
 def _fail(message: str, status: int = 2) -> int:
@@ -400,8 +401,11 @@ def _run(args) -> int:
     except MemoryError:
         return _fail("error: out of memory; try a smaller --resolution or --spp")
     except Exception as e:  # Mitsuba, Dr.Jit, the OS: one line, never a traceback
-        if _interrupted(e):
+        signalled = _signalled(e)
+        if isinstance(signalled, KeyboardInterrupt):
             return _fail("interrupted; nothing was written", 130)
+        if isinstance(signalled, Terminated):
+            return _fail("terminated; nothing was written", 143)
         if os.environ.get("SHADEEDIT_DEBUG"):
             raise
         return _fail(f"error: {mitsuba_message(e)}")

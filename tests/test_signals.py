@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 import pytest
@@ -170,6 +171,34 @@ def test_signal_during_the_cli_image_write(tmp_path, capsys, monkeypatch, signum
     assert len(err) == 1 and words in err[0], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.png"]
     assert out.read_bytes() == b"precious"
+
+
+@pytest.mark.parametrize("signum, status, words", [
+    (signal.SIGTERM, 143, "terminated"),
+    (signal.SIGINT, 130, "interrupted"),
+], ids=["SIGTERM", "SIGINT"])
+def test_signal_inside_a_drjit_custom_operation(tmp_path, capsys, monkeypatch, signum, status,
+                                                words):
+    """A signal that lands inside Mitsuba's render op reaches us as a RuntimeError that Dr.Jit
+    raised from it: still the signal's status and line, not 'error'."""
+    out = tmp_path / "out.png"
+
+    class Op(dr.CustomOp):
+        def eval(self, x):
+            os.kill(os.getpid(), signum)  # handled here: the handler raises inside the op
+            time.sleep(5)
+            raise AssertionError("the signal was not handled")
+
+    def render(*args, **kwargs):
+        return dr.custom(Op, mi.Float(1))
+
+    monkeypatch.setattr(mi, "render", render)
+    code = cli.main(["render", str(ROOT / "scenes" / "sphere.xml"), "--spp", "1",
+                     "--resolution", "8x8", "-o", str(out)])
+    assert code == status
+    err = [ln for ln in capsys.readouterr().err.strip().splitlines() if "shadeedit:" in ln]
+    assert len(err) == 1 and words in err[0], err
+    assert not out.exists()
 
 
 # -------------------------------------------------------- render_passes itself

@@ -166,8 +166,15 @@ class LookupField:
         radius = kernel_reach(edit.kernel, edit.radius)
         if not np.isfinite(radius):
             return np.arange(len(self.faces))
-        tri = self.rest.p[self.faces]
-        return np.flatnonzero(triangle_distance(tri, np.asarray(edit.center)) < radius * 1.001)
+        # Every point of a triangle is within its longest edge of each corner: the corners'
+        # distances pick a few candidates cheaply, the exact distance decides among them.
+        centre = np.asarray(edit.center, np.float64)
+        d = self.rest.p - centre
+        near = np.einsum("ij,ij->i", d, d)
+        corner = np.sqrt(near[self.faces].min(axis=1))
+        candidates = np.flatnonzero(corner < radius * 1.001 + self.edge)
+        tri = self.rest.p[self.faces[candidates]]
+        return candidates[triangle_distance(tri, centre) < radius * 1.001]
 
     def point_normals(self, points: SurfacePoints, index: np.ndarray) -> np.ndarray:
         """Normals at looked-up points of the vertices ``index``; unmoved ones keep theirs."""

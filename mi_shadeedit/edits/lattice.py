@@ -246,6 +246,22 @@ class Lattice:
                        np.union1d(a.checked, b.checked))
 
 
+#: Points the exact lookup is evaluated at in one call: its temporaries (tens of arrays of
+#: this many rows) stay a few hundred MB however many faces a big edit reaches.
+CHUNK = 1 << 17
+
+
+def _in_chunks(evaluate):
+    """``evaluate`` called on at most :data:`CHUNK` points at a time."""
+    def chunked(face: np.ndarray, bary: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if len(face) <= CHUNK:
+            return evaluate(face, bary)
+        parts = [evaluate(face[i:i + CHUNK], bary[i:i + CHUNK])
+                 for i in range(0, len(face), CHUNK)]
+        return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
+    return chunked
+
+
 def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, evaluate,
            edge: np.ndarray, size: float, max_res: int = MAX_RES,
            max_samples: int = MAX_SAMPLES) -> Lattice:
@@ -266,6 +282,7 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
         The surface's size (the position tolerance is relative to it).
     """
     faces = np.asarray(faces, np.int64)
+    evaluate = _in_chunks(evaluate)
     tol_p = POSITION_TOLERANCE * size
     done_faces, done_res, done_p, done_n = [], [], [], []
     active = np.arange(len(faces))

@@ -97,7 +97,7 @@ class Edits:
                 f"point {where} has no nearest point on {surface!r} (its centre, or too far"
                 " from it to project: more than 1e12 times its size)")
         # Points given on the surface stay exactly as given.
-        on = np.linalg.norm(start.p - pts, axis=1) <= 1e-9 * surface.size
+        on = np.abs(start.p - pts).max(axis=1) <= 1e-9 * surface.size / np.sqrt(3)
         start.p[on] = pts[on]
         return lookup(self.drags, start, surface, self.mode).p
 
