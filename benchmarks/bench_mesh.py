@@ -9,6 +9,8 @@
   and its closest-point tree), in seconds; baseline ``mi.load_file`` of the same scene.
 - *mesh frame*: ms per 256^2 frame of the edited mesh, against the same mesh with Mitsuba's
   ``diffuse``.
+- *mesh at rest*: seconds from letting go of a drag (``commit``: the lattices made) to its
+  exact frame at 384^2, 1 spp; baseline a frame of the same mesh with ``diffuse``.
 """
 
 from __future__ import annotations
@@ -173,4 +175,51 @@ def run_frame(cfg: Config) -> Iterator[Row]:
                 ratio=t / t_ref, ratio_label="x diffuse",
                 target=f"<= {TARGET_FRAME_RATIO:.2f}x diffuse",
                 met=t / t_ref <= TARGET_FRAME_RATIO, info={"kernels": timed.summary()},
+            )
+
+
+TARGET_AT_REST_S = 0.3
+
+
+@benchmark("mesh at rest", order=17)
+def run_at_rest(cfg: Config) -> Iterator[Row]:
+    """s from releasing a drag to its exact frame (lattices, 384^2, 1 spp), 163,842 vertices."""
+    register()
+    subdivisions, size = cfg.pick((7, 384), (3, 32))
+    with tempfile.TemporaryDirectory(prefix="shadeedit-bench-") as tmp:
+        mesh, vertices = _mesh(Path(tmp), subdivisions)
+        scene = write_scene(tmp, "lumpy.xml", mesh=mesh)
+        twin = write_scene(tmp, "lumpy-diffuse.xml", mesh=mesh,
+                           bsdf={"type": "diffuse", "reflectance": "$kd"})
+        session = Session(scene, width=size, height=size)
+        baseline = mi.load_file(str(twin), width=str(size), height=str(size))
+        m = session.editable()
+        source = m.rest[np.argmax(m.rest[:, 1] * -1)]
+        for radius in cfg.pick([0.3, 0.6], [0.3]):
+            rest, plain = [], []
+            for k in range(cfg.repeats + cfg.warmup):
+                drag = session.begin_drag(source, radius=radius)
+                targets = _targets(session, source, 6, radius)
+                for t in targets[k % 3:k % 3 + 3]:  # a short gesture, then let go
+                    drag.preview(t)
+                session.render(spp=1)  # the coarse frame while it moved (numpy: finished)
+                t0 = time.perf_counter()
+                drag.commit()
+                session.render(spp=1)
+                t1 = time.perf_counter()
+                faces = len(m.lattice)
+                sync(mi.render(baseline, spp=1))
+                t2 = time.perf_counter()
+                session.undo()
+                if k >= cfg.warmup:
+                    rest.append(t1 - t0)
+                    plain.append(t2 - t1)
+            t = median(rest)
+            target = f"<= {TARGET_AT_REST_S:g} s" if vertices == 163_842 else ""
+            yield Row(
+                "mesh at rest", f"V={vertices} r={radius} {size}x{size}", "s", t, rest,
+                baseline="a diffuse frame", baseline_value=median(plain), baseline_runs=plain,
+                ratio=t / median(plain), ratio_label="x a diffuse frame", target=target,
+                met=(t <= TARGET_AT_REST_S) if target else None,
+                info={"faces with a lattice": faces},
             )

@@ -333,7 +333,7 @@ class EditableMesh(EditableShape):
         if self._vertex_faces is None:
             corner = self.faces.ravel()
             order = np.argsort(corner, kind="stable")
-            self._vertex_faces = (order // 3,
+            self._vertex_faces = ((order // 3).astype(np.int32),
                                   np.searchsorted(corner[order], np.arange(len(self.rest) + 1)))
         from .geometry.topology import _ranges
 

@@ -26,6 +26,18 @@ def test_scene_renders_and_takes_the_edit(path):
     assert np.abs(after - before).max() > 0.05
 
 
+@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
+def test_shipped_edits_are_sound(path):
+    """The examples a newcomer sees first fold nowhere (each drag within its fold bound)."""
+    from mi_shadeedit import soundness
+
+    s = se.Session(path, width=32, height=32)
+    s.load_edits(ROOT / "scenes" / EDITS[path.name])
+    for shape in s.shapes:
+        report = soundness.report(s, shape=shape)
+        assert report.folded_triangles == 0, report.summary()
+
+
 def test_area_scene_casts_a_shadow_on_the_floor():
     s = se.Session(ROOT / "scenes" / "sphere_area.xml", width=96, height=96, elevation=35)
     image = s.render(spp=64, seed=0)[..., 0]

@@ -145,7 +145,7 @@ class Placed:
 _PLACED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: Placed edits kept per surface (a drag in progress makes one per move; each holds its
 #: chart, tens of MB on a big mesh: as few as the surface keeps charts).
-PLACED_CACHE = 8
+PLACED_CACHE = 4
 #: Per surface, each edit's footprint: a ball in space holding every point it moves. Kept
 #: for every edit ever placed (four numbers each), so that an edit far from some points
 #: never needs its chart again for them (a long session's old edits, their charts evicted).

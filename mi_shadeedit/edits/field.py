@@ -170,11 +170,15 @@ class LookupField:
         # distances pick a few candidates cheaply, the exact distance decides among them.
         centre = np.asarray(edit.center, np.float64)
         d = self.rest.p - centre
-        near = np.einsum("ij,ij->i", d, d)
-        corner = np.sqrt(near[self.faces].min(axis=1))
-        candidates = np.flatnonzero(corner < radius * 1.001 + self.edge)
-        tri = self.rest.p[self.faces[candidates]]
-        return candidates[triangle_distance(tri, centre) < radius * 1.001]
+        reach = radius * 1.001 + float(self.edge.max(initial=0.0))
+        near = np.einsum("ij,ij->i", d, d) < reach * reach
+        candidates = np.flatnonzero(np.take(near, self.faces).any(axis=1))
+        keep = np.zeros(len(candidates), bool)
+        for at in range(0, len(candidates), 1 << 16):  # bounded temporaries
+            part = candidates[at:at + (1 << 16)]
+            keep[at:at + len(part)] = triangle_distance(self.rest.p[self.faces[part]],
+                                                        centre) < radius * 1.001
+        return candidates[keep]
 
     def point_normals(self, points: SurfacePoints, index: np.ndarray) -> np.ndarray:
         """Normals at looked-up points of the vertices ``index``; unmoved ones keep theirs."""

@@ -192,7 +192,8 @@ class Lattice:
     p, n
         ``(S, 3)`` looked-up positions and unit normals at the samples.
     checked
-        ``(C,)`` every face the refinement looked at (those that kept R = 1 too).
+        ``(C,)`` the faces the refinement that made the newest of these lattices looked at
+        (those that kept R = 1 too): merged onto older lattices, they replace those.
     """
 
     faces: np.ndarray
@@ -242,10 +243,13 @@ class Lattice:
             if len(res) else np.zeros(0, np.int64)
         new_offset = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) \
             if len(res) else np.zeros(0, np.int64)
-        return Lattice(faces[order], res, new_offset, p[rows], n[rows],
-                       np.union1d(a.checked, b.checked))
+        # Only b's checked faces are kept: a union over a long session grows with every edit
+        # (a sort of up to every face per commit) and nothing needs it.
+        return Lattice(faces[order], res, new_offset, p[rows], n[rows], b.checked)
 
 
+#: Faces refined together (each step's arrays hold their samples).
+BLOCK = 1 << 15
 #: Points the exact lookup is evaluated at in one call: its temporaries (tens of arrays of
 #: this many rows) stay a few hundred MB however many faces a big edit reaches.
 CHUNK = 1 << 17
@@ -284,10 +288,36 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     faces = np.asarray(faces, np.int64)
     evaluate = _in_chunks(evaluate)
     tol_p = POSITION_TOLERANCE * size
-    done_faces, done_res, done_p, done_n = [], [], [], []
+    budget = max_samples
+    done: tuple[list, list, list, list] = ([], [], [], [])
+    # A block of faces at a time: the arrays of a resolution step are (faces, samples, 3).
+    for at in range(0, len(faces), BLOCK):
+        part = slice(at, at + BLOCK)
+        budget = _refine_block(faces[part], corners_p[part], corners_n[part], evaluate,
+                               edge[part], tol_p, max_res, budget, done)
+    done_faces, done_res, done_p, done_n = done
+    if not done_faces:
+        out = Lattice.empty()
+        out.checked = np.unique(faces)
+        return out
+    f = np.concatenate(done_faces)
+    r = np.concatenate(done_res).astype(np.int64)
+    ps, ns = np.concatenate(done_p), np.concatenate(done_n)
+    sizes = (r + 1) * (r + 2) // 2
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    order = np.argsort(f, kind="stable")
+    rows = np.concatenate([np.arange(starts[k], starts[k] + sizes[k]) for k in order])
+    offset = np.concatenate([[0], np.cumsum(sizes[order])[:-1]]).astype(np.int64)
+    return Lattice(f[order], r[order], offset, ps[rows], ns[rows], np.unique(faces))
+
+
+def _refine_block(faces, corners_p, corners_n, evaluate, edge, tol_p, max_res, budget,
+                  done) -> int:
+    """:func:`refine` for a block of faces; appends to ``done`` and returns the budget left."""
+    done_faces, done_res, done_p, done_n = done
     active = np.arange(len(faces))
     p, n = np.asarray(corners_p, np.float64), np.asarray(corners_n, np.float64)
-    res, budget = 1, max_samples
+    res = 1
     while len(active) and res < max_res:
         test = _test_bary(res)
         fine = lattice_bary(2 * res)
@@ -335,16 +365,4 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
         done_res.append(np.full(len(active), res))
         done_p.append(p.reshape(-1, 3))
         done_n.append(n.reshape(-1, 3))
-    if not done_faces:
-        out = Lattice.empty()
-        out.checked = np.unique(faces)
-        return out
-    f = np.concatenate(done_faces)
-    r = np.concatenate(done_res).astype(np.int64)
-    ps, ns = np.concatenate(done_p), np.concatenate(done_n)
-    sizes = (r + 1) * (r + 2) // 2
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    order = np.argsort(f, kind="stable")
-    rows = np.concatenate([np.arange(starts[k], starts[k] + sizes[k]) for k in order])
-    offset = np.concatenate([[0], np.cumsum(sizes[order])[:-1]]).astype(np.int64)
-    return Lattice(f[order], r[order], offset, ps[rows], ns[rows], np.unique(faces))
+    return budget

@@ -279,7 +279,7 @@ class MeshSurface(Surface):
     default_distance = "surface"
     can_fold = True
     #: How many charts (one per edit origin) are kept.
-    CHART_CACHE = 8
+    CHART_CACHE = 4
 
     def __init__(
         self,

@@ -37,6 +37,10 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+#: The dtype of stored indices.
+INDEX = np.int32
+
+
 def weld(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Merge vertices at identical positions: ``(welded positions (W, 3), index (V,))``.
 
@@ -121,10 +125,14 @@ class MeshTopology:
     def __init__(self, positions: np.ndarray, faces: np.ndarray, live: np.ndarray):
         import scipy.sparse as sparse
 
-        self.positions, self.weld = weld(positions)
+        self.positions, welded = weld(positions)
         n_w = len(self.positions)
-        self.faces = self.weld[np.asarray(faces, np.int64)]
-        f = self.faces
+        # Indices are stored as int32 (half the memory of int64 at 1e6 vertices; a mesh
+        # Mitsuba renders has fewer than 2^31 of anything).
+        self.weld = welded.astype(INDEX)
+        f = welded[np.asarray(faces, np.int64)]
+        self.faces = f.astype(INDEX)
+        del welded
         distinct = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])
         self.live = np.asarray(live, bool) & distinct
         n_f = len(f)
@@ -146,16 +154,18 @@ class MeshTopology:
         neighbor = np.full(3 * n_f, -1, np.int64)
         x, y = order[pair], order[pair + 1]
         neighbor[x], neighbor[y] = y, x
-        self.neighbor = neighbor.reshape(n_f, 3)
+        del key, run_start, x, y
+        self.neighbor = neighbor.reshape(n_f, 3).astype(INDEX)
         # Consistent: the neighbour runs the edge the other way (its end is our start).
         has = neighbor >= 0
         consistent = np.zeros(3 * n_f, bool)
         consistent[has] = end[neighbor[has]] == start[has]
         self.consistent = consistent.reshape(n_f, 3)
+        del neighbor, has, start, end, live3
         self.normals = angle_weighted_normals(self.positions, f[self.live])
         # One live face (and the corner in it) per welded vertex: a vertex as a surface point.
-        self.vertex_face = np.full(n_w, -1, np.int64)
-        self.vertex_corner = np.zeros(n_w, np.int64)
+        self.vertex_face = np.full(n_w, -1, INDEX)
+        self.vertex_corner = np.zeros(n_w, np.int8)
         live_faces = np.flatnonzero(self.live)
         for k in range(3):
             self.vertex_face[f[live_faces, k]] = live_faces
@@ -163,6 +173,7 @@ class MeshTopology:
         # One edge per run of equal keys (the sort above already grouped them).
         first = order[starts[k_sorted[starts] >= 0]]
         edge = np.stack([lo[first], hi[first]], 1)
+        del lo, hi, order, starts, lengths, pair, first, k_sorted
         length = np.linalg.norm(self.positions[edge[:, 0]] - self.positions[edge[:, 1]], axis=1)
         self.edge_length = float(length.mean()) if len(length) else 0.0
         # Zero-length edges cannot occur between distinct welded vertices; tiny ones are kept
@@ -176,11 +187,14 @@ class MeshTopology:
         # over the whole mesh.
         corner_vertex = f.ravel()
         order_v = np.argsort(corner_vertex, kind="stable")
-        self.vertex_faces = order_v // 3
-        self.vertex_faces_start = np.searchsorted(corner_vertex[order_v], np.arange(n_w + 1))
+        self.vertex_faces = (order_v // 3).astype(INDEX)
+        self.vertex_faces_start = np.searchsorted(corner_vertex[order_v],
+                                                  np.arange(n_w + 1)).astype(np.int64)
+        del order_v
         # Welded vertex -> the mesh's own vertices at its position (CSR).
-        self._unweld = np.argsort(self.weld, kind="stable")
-        self._unweld_start = np.searchsorted(self.weld[self._unweld], np.arange(n_w + 1))
+        self._unweld = np.argsort(self.weld, kind="stable").astype(INDEX)
+        self._unweld_start = np.searchsorted(self.weld[self._unweld],
+                                             np.arange(n_w + 1)).astype(np.int64)
         self._tree = None
 
     def originals(self, welded: np.ndarray) -> np.ndarray:
@@ -201,11 +215,11 @@ class MeshTopology:
         """A face -> index-in-``faces`` map (-1 elsewhere) shared by the charts: it holds
         one chart's faces at a time, so switching costs that chart's size, not the mesh's."""
         if getattr(self, "_map", None) is None:
-            self._map = np.full(len(self.faces), -1, np.int64)
+            self._map = np.full(len(self.faces), -1, INDEX)
             self._map_owner, self._map_faces = None, np.zeros(0, np.int64)
         if self._map_owner is not owner:
             self._map[self._map_faces] = -1
-            self._map[faces] = np.arange(len(faces))
+            self._map[faces] = np.arange(len(faces), dtype=INDEX)
             self._map_owner, self._map_faces = owner, faces
         return self._map
 
