@@ -62,8 +62,11 @@ def main(argv: list[str]) -> None:
     session = Session(scene, width=size, height=size)
     loaded = time.perf_counter()
     stage(peak, rss, "loaded")
+    surface = session.editable().surface if drags else None
     for g in random_drags(drags, seed=7):
-        session.drag(g.source, g.target, kernel=g.kernel, radius=g.radius)
+        # On the unit sphere; projected onto the mesh (a lumpy one is not the unit sphere).
+        a, b = surface.project_np([g.source, g.target])
+        session.drag(a, b, kernel=g.kernel, radius=g.radius)
     edited = time.perf_counter()
     stage(peak, rss, "edited")
     session.render(spp=1)

@@ -36,26 +36,43 @@ def measure(scene: Path, drags: int, size: int) -> dict:
 
 @benchmark(NAME, order=50)
 def run(cfg: Config) -> Iterator[Row]:
-    """peak RSS editing a 1e6-vertex sphere mesh with 64 drags (own process); baseline: unedited."""
+    """peak RSS editing a 1e6-vertex mesh with 64 drags (own process); baseline: unedited.
+
+    Two meshes: a UV sphere (edited as the sphere it samples: no charts) and the lumpy
+    latitude-longitude grid of the mesh benchmarks (a mesh like any other: its topology and
+    the edits' charts).
+    """
+    from .bench_mesh import _mesh
+
     vertices = cfg.pick(1_000_000, 10_000)
     drags = cfg.pick(64, 8)
     size = cfg.pick(256, 32)
-    repeats = min(cfg.repeats, 3)  # peak RSS barely varies; each run loads the mesh anew
+    repeats = 1  # peak RSS barely varies (a few MiB); each run loads the mesh anew, minutes
     with tempfile.TemporaryDirectory(prefix="shadeedit-mem-") as tmp:
-        mesh = Path(tmp) / "sphere.ply"
-        write_uv_sphere(mesh, segments_for(vertices))
-        scene = write_scene(tmp, "big-sphere.xml", mesh=mesh)
-        edited, plain = [], []
-        for _ in range(repeats):
-            plain.append(measure(scene, 0, size))
-            edited.append(measure(scene, drags, size))
+        sphere = Path(tmp) / "sphere.ply"
+        write_uv_sphere(sphere, segments_for(vertices))
+        lumpy, _ = _mesh(Path(tmp), cfg.pick(0, 3))
+        # The lumpy mesh takes 16 of the drags: each of these (r = 0.45 on a mesh of size
+        # about 1) builds a chart over a quarter of the mesh and refines ~100k faces, seconds
+        # a drag at 1e6 vertices.
+        cases = (("UV sphere", sphere, drags), ("lumpy mesh", lumpy, max(drags // 4, 1)))
+        for label, mesh, count in cases:
+            scene = write_scene(tmp, f"big-{mesh.stem}.xml", mesh=mesh)
+            edited, plain = [], []
+            for _ in range(repeats):
+                plain.append(measure(scene, 0, size))
+                edited.append(measure(scene, count, size))
+            yield _row(label, edited, plain, count, size, mesh)
+
+
+def _row(label: str, edited: list, plain: list, drags: int, size: int, mesh: Path) -> Row:
     rss = [r["peak_mib"] for r in edited]
     rss0 = [r["peak_mib"] for r in plain]
     n = edited[0]["vertices"]
     t, t0 = median(rss), median(rss0)
-    yield Row(
+    return Row(
         NAME,
-        f"{n:,} vertices, {drags} drags, render {size}x{size} 1 spp",
+        f"{label}, {n:,} vertices, {drags} drags, render {size}x{size} 1 spp",
         "MiB",
         t,
         rss,
@@ -73,13 +90,8 @@ def run(cfg: Config) -> Iterator[Row]:
             "rss_mib_after_stage_unedited": plain[0]["rss_mib_after"],
             "edit_s": median([r["edit_s"] for r in edited]),
             "load_s": median([r["load_s"] for r in edited]),
-            "mesh_file_mib": mesh_size(n),
+            "mesh_file_mib": mesh.stat().st_size / 2**20,
             "ru_maxrss_mib": [r["ru_maxrss_mib"] for r in edited],
             "how": "one process per run (python -m benchmarks._memory_child), VmHWM",
         },
     )
-
-
-def mesh_size(vertices: int) -> float:
-    """Approximate size of the PLY: 11 floats per vertex, ~2 triangles per vertex."""
-    return (vertices * 11 * 4 + 2 * vertices * 13) / 2**20

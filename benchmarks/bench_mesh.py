@@ -143,21 +143,27 @@ def run_load(cfg: Config) -> Iterator[Row]:
                   info={"prepare_s (surface, normals)": m.prepare_seconds})
 
 
+def _with_twin(tmp: str, subdivisions: int, size: int):
+    """A Session on the lumpy mesh and the same scene with Mitsuba's ``diffuse`` (kd) loaded
+    plainly: ``(session, diffuse scene, vertex count)``."""
+    mesh, vertices = _mesh(Path(tmp), subdivisions)
+    scene = write_scene(tmp, "lumpy.xml", mesh=mesh)
+    twin = write_scene(tmp, "lumpy-diffuse.xml", mesh=mesh,
+                       bsdf={"type": "diffuse", "reflectance": "$kd"})
+    session = Session(scene, width=size, height=size)
+    return session, mi.load_file(str(twin), width=str(size), height=str(size)), vertices
+
+
 @benchmark("mesh frame", order=21)
 def run_frame(cfg: Config) -> Iterator[Row]:
     """ms per 256^2 frame of an edited 163,842-vertex mesh, against Mitsuba's diffuse."""
     register()
     subdivisions, size = cfg.pick((7, 256), (3, 32))
     with tempfile.TemporaryDirectory(prefix="shadeedit-bench-") as tmp:
-        mesh, vertices = _mesh(Path(tmp), subdivisions)
-        scene = write_scene(tmp, "lumpy.xml", mesh=mesh)
-        twin = write_scene(tmp, "lumpy-diffuse.xml", mesh=mesh,
-                           bsdf={"type": "diffuse", "reflectance": "$kd"})
-        session = Session(scene, width=size, height=size)
+        session, baseline, vertices = _with_twin(tmp, subdivisions, size)
         m = session.editable()
         a = m.rest[np.argmin(m.rest[:, 1])]
         session.drag(a, m.surface.project_np((a + (0.1, 0, 0.1))[None])[0], radius=0.4)
-        baseline = mi.load_file(str(twin), width=str(size), height=str(size))
         for spp in cfg.pick([1, 16], [1]):
             def frame(scene, spp=spp):
                 sync(mi.render(scene, spp=spp))
@@ -187,22 +193,19 @@ def run_at_rest(cfg: Config) -> Iterator[Row]:
     register()
     subdivisions, size = cfg.pick((7, 384), (3, 32))
     with tempfile.TemporaryDirectory(prefix="shadeedit-bench-") as tmp:
-        mesh, vertices = _mesh(Path(tmp), subdivisions)
-        scene = write_scene(tmp, "lumpy.xml", mesh=mesh)
-        twin = write_scene(tmp, "lumpy-diffuse.xml", mesh=mesh,
-                           bsdf={"type": "diffuse", "reflectance": "$kd"})
-        session = Session(scene, width=size, height=size)
-        baseline = mi.load_file(str(twin), width=str(size), height=str(size))
+        session, baseline, vertices = _with_twin(tmp, subdivisions, size)
         m = session.editable()
         source = m.rest[np.argmax(m.rest[:, 1] * -1)]
         for radius in cfg.pick([0.3, 0.6], [0.3]):
             rest, plain = [], []
-            for k in range(cfg.repeats + cfg.warmup):
+            runs = cfg.repeats + cfg.warmup
+            # Every gesture ends somewhere else: no state of an earlier one is reused.
+            targets = _targets(session, source, 3 * runs, radius)
+            for k in range(runs):
                 drag = session.begin_drag(source, radius=radius)
-                targets = _targets(session, source, 6, radius)
-                for t in targets[k % 3:k % 3 + 3]:  # a short gesture, then let go
+                for t in targets[k::runs][:3]:  # a short gesture, then let go
                     drag.preview(t)
-                session.render(spp=1)  # the coarse frame while it moved (numpy: finished)
+                # No render here: a render settles the drag (makes it exact) first.
                 t0 = time.perf_counter()
                 drag.commit()
                 session.render(spp=1)

@@ -143,9 +143,11 @@ class Placed:
 
 
 _PLACED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-#: Placed edits kept per surface (a drag in progress makes one per move; each holds its
-#: chart, tens of MB on a big mesh: as few as the surface keeps charts).
-PLACED_CACHE = 4
+#: Placed edits kept per surface (a drag in progress makes one per move) ...
+PLACED_CACHE = 64
+#: ... and the memory the charts they hold may take (tens of MB each on a big mesh; the
+#: surface's own chart budget): an evicted chart must not stay alive through them.
+PLACED_CHART_BUDGET = 256 * 2**20
 #: Per surface, each edit's footprint: a ball in space holding every point it moves. Kept
 #: for every edit ever placed (four numbers each), so that an edit far from some points
 #: never needs its chart again for them (a long session's old edits, their charts evicted).
@@ -244,9 +246,20 @@ def place(edit: Edit, surface: Surface) -> Placed:
         reach = max(2 * reach, CHART_MARGIN * need)
     placed.prepare_taper(surface)
     memo[edit] = placed
+    _evict(memo)
+    return placed
+
+
+def _evict(memo: OrderedDict) -> None:
+    """Drop the least recently used placed edits beyond the count or the charts' budget."""
+    def held() -> int:
+        charts = {id(p.chart): p.chart for p in memo.values()}
+        return sum(getattr(c, "nbytes", 0) for c in charts.values())
+
     while len(memo) > PLACED_CACHE:
         memo.popitem(last=False)
-    return placed
+    while len(memo) > 1 and held() > PLACED_CHART_BUDGET:
+        memo.popitem(last=False)
 
 
 def edit_weights(edit: Edit, points: SurfacePoints, surface: Surface) -> np.ndarray:

@@ -248,6 +248,15 @@ class MeshChart:
                                                   axis=0), away)
         return out
 
+    @property
+    def nbytes(self) -> int:
+        """About the memory it holds: its own arrays, twice over (the walk's Dr.Jit copies
+        and the taper's data are made from them when first needed)."""
+        if getattr(self, "_nbytes", None) is None:  # counted once: it is asked often
+            self._nbytes = 2 * sum(v.nbytes for v in vars(self).values()
+                                   if isinstance(v, np.ndarray))
+        return self._nbytes
+
     def surface_distance(self, coords: np.ndarray, center: np.ndarray) -> np.ndarray:
         """Distance in the chart: along the surface, as the chart measures it."""
         return np.linalg.norm(coords - np.asarray(center)[:2], axis=1)

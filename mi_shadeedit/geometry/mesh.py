@@ -38,7 +38,7 @@ import numpy as np
 from ..errors import ShadeEditError
 from .chart import MeshChart, build_chart
 from .surface import Surface, SurfacePoints
-from .topology import MeshTopology, angle_weighted_normals
+from .topology import BLOCK, MeshTopology, angle_weighted_normals
 
 __all__ = [
     "MeshSurface",
@@ -278,8 +278,9 @@ class MeshSurface(Surface):
     kind = "mesh"
     default_distance = "surface"
     can_fold = True
-    #: How many charts (one per edit origin) are kept.
-    CHART_CACHE = 4
+    #: Memory the kept charts (one per edit origin, most recently used first) may hold:
+    #: dozens of small charts on a mesh of 1e5 vertices, a few at 1e6. One is always kept.
+    CHART_BUDGET = 256 * 2**20
 
     def __init__(
         self,
@@ -292,22 +293,24 @@ class MeshSurface(Surface):
         self.name = str(name)
         self.positions = self._check_positions(positions)
         self.faces = self._check_faces(faces, len(self.positions))
-        a, b, c = (self.positions[self.faces[:, k]] for k in range(3))
-        ab, ac, bc = b - a, c - a, c - b
-        cross = np.cross(ab, ac)
         #: Twice each triangle's area.
-        self.double_areas = np.sqrt(_dot(cross, cross))
-        edges2 = np.maximum(np.maximum(_dot(ab, ab), _dot(ac, ac)), _dot(bc, bc))
+        self.double_areas = np.empty(len(self.faces))
+        live = np.empty(len(self.faces), bool)
+        for at in range(0, len(self.faces), BLOCK):  # bounded temporaries at any size
+            a, b, c = (self.positions[self.faces[at:at + BLOCK, k]] for k in range(3))
+            ab, ac, bc = b - a, c - a, c - b
+            cross = np.cross(ab, ac)
+            double = self.double_areas[at:at + BLOCK] = np.sqrt(_dot(cross, cross))
+            edges2 = np.maximum(np.maximum(_dot(ab, ab), _dot(ac, ac)), _dot(bc, bc))
+            live[at:at + BLOCK] = double > DEGENERATE_RELATIVE_AREA * edges2
         #: Indices of the non-degenerate triangles: those closest points are searched among.
-        self.live_faces = np.flatnonzero(
-            self.double_areas > DEGENERATE_RELATIVE_AREA * edges2
-        ).astype(np.int64)
+        self.live_faces = np.flatnonzero(live).astype(np.int64)
         if len(self.live_faces) == 0:
             raise ShadeEditError(
                 f"mesh {self.name!r}: all {len(self.faces)} triangles are degenerate (zero "
                 "area); it has no surface"
             )
-        self.normals = self._make_normals(normals, cross)
+        self.normals = self._make_normals(normals)
         used = np.zeros(len(self.positions), dtype=bool)
         used[self.faces.ravel()] = True
         lo, hi = self.positions[used].min(axis=0), self.positions[used].max(axis=0)
@@ -372,7 +375,7 @@ class MeshSurface(Surface):
             )
         return np.ascontiguousarray(f)
 
-    def _make_normals(self, normals, cross: np.ndarray) -> np.ndarray:
+    def _make_normals(self, normals) -> np.ndarray:
         if normals is None:  # Mitsuba's rule: angle-weighted
             return angle_weighted_normals(self.positions, self.faces[self.live_faces])
         try:
@@ -566,8 +569,9 @@ class MeshSurface(Surface):
             limit = max(1.5 * limit, 1.25 * reach)
         self._charts[key] = chart
         self._charts.move_to_end(key)
-        while len(self._charts) > self.CHART_CACHE:
-            self._charts.popitem(last=False)
+        held = sum(c.nbytes for c in self._charts.values())
+        while len(self._charts) > 1 and held > self.CHART_BUDGET:
+            held -= self._charts.popitem(last=False)[1].nbytes
         return chart
 
     def drag_length(self, a, b) -> float:

@@ -19,6 +19,8 @@ elements): 0.1-0.3 s at 163,842 vertices.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 __all__ = ["MeshTopology", "angle_weighted_normals", "weld"]
@@ -39,6 +41,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 #: The dtype of stored indices.
 INDEX = np.int32
+#: Faces processed together where a pass over every face makes (F, 3) temporaries.
+BLOCK = 1 << 18
 
 
 def weld(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -68,23 +72,25 @@ def angle_weighted_normals(positions: np.ndarray, faces: np.ndarray,
     sum vanishes gets ``fallback``.
     """
     p = np.asarray(positions, np.float64)
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    faces = np.asarray(faces).reshape(-1, 3)
     n_v = len(p)
-    corners = [p[f[:, k]] for k in range(3)]
-    face_n = cross(corners[1] - corners[0], corners[2] - corners[0])
-    length = np.sqrt(_dot(face_n, face_n))
-    ok = length > 0
-    face_n[ok] /= length[ok, None]
-    face_n[~ok] = 0.0
     total = np.zeros((n_v, 3))
-    for k in range(3):
-        e1 = corners[(k + 1) % 3] - corners[k]
-        e2 = corners[(k + 2) % 3] - corners[k]
-        # The angle from atan2(|e1 x e2|, e1 . e2): accurate for slivers too.
-        angle = np.arctan2(np.sqrt(_dot(c := cross(e1, e2), c)), _dot(e1, e2))
-        weighted = face_n * angle[:, None]
-        for axis in range(3):
-            total[:, axis] += np.bincount(f[:, k], weighted[:, axis], minlength=n_v)
+    for at in range(0, len(faces), BLOCK):  # bounded temporaries at any size
+        f = faces[at:at + BLOCK].astype(np.int64)
+        corners = [p[f[:, k]] for k in range(3)]
+        face_n = cross(corners[1] - corners[0], corners[2] - corners[0])
+        length = np.sqrt(_dot(face_n, face_n))
+        ok = length > 0
+        face_n[ok] /= length[ok, None]
+        face_n[~ok] = 0.0
+        for k in range(3):
+            e1 = corners[(k + 1) % 3] - corners[k]
+            e2 = corners[(k + 2) % 3] - corners[k]
+            # The angle from atan2(|e1 x e2|, e1 . e2): accurate for slivers too.
+            angle = np.arctan2(np.sqrt(_dot(c := cross(e1, e2), c)), _dot(e1, e2))
+            weighted = face_n * angle[:, None]
+            for axis in range(3):
+                total[:, axis] += np.bincount(f[:, k], weighted[:, axis], minlength=n_v)
     length = np.sqrt(_dot(total, total))
     out = np.empty_like(total)
     good = length > 0
@@ -130,8 +136,7 @@ class MeshTopology:
         # Indices are stored as int32 (half the memory of int64 at 1e6 vertices; a mesh
         # Mitsuba renders has fewer than 2^31 of anything).
         self.weld = welded.astype(INDEX)
-        f = welded[np.asarray(faces, np.int64)]
-        self.faces = f.astype(INDEX)
+        self.faces = f = welded[np.asarray(faces, np.int64)].astype(INDEX)
         del welded
         distinct = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])
         self.live = np.asarray(live, bool) & distinct
@@ -141,9 +146,10 @@ class MeshTopology:
         end = f[:, [2, 0, 1]].ravel()
         live3 = np.repeat(self.live, 3)
         lo, hi = np.minimum(start, end), np.maximum(start, end)
-        key = np.where(live3, lo * n_w + hi, -1)
+        key = np.where(live3, lo.astype(np.int64) * n_w + hi, -1)
         order = np.argsort(key)
         k_sorted = key[order]
+        del key
         run_start = np.ones(len(k_sorted), bool)
         run_start[1:] = k_sorted[1:] != k_sorted[:-1]
         starts = np.flatnonzero(run_start)
@@ -154,7 +160,7 @@ class MeshTopology:
         neighbor = np.full(3 * n_f, -1, np.int64)
         x, y = order[pair], order[pair + 1]
         neighbor[x], neighbor[y] = y, x
-        del key, run_start, x, y
+        del run_start, x, y
         self.neighbor = neighbor.reshape(n_f, 3).astype(INDEX)
         # Consistent: the neighbour runs the edge the other way (its end is our start).
         has = neighbor >= 0
@@ -217,10 +223,11 @@ class MeshTopology:
         if getattr(self, "_map", None) is None:
             self._map = np.full(len(self.faces), -1, INDEX)
             self._map_owner, self._map_faces = None, np.zeros(0, np.int64)
-        if self._map_owner is not owner:
+        if self._map_owner is None or self._map_owner() is not owner:
             self._map[self._map_faces] = -1
             self._map[faces] = np.arange(len(faces), dtype=INDEX)
-            self._map_owner, self._map_faces = owner, faces
+            # A weak reference: the map must not keep an evicted chart alive.
+            self._map_owner, self._map_faces = weakref.ref(owner), faces
         return self._map
 
     def subgraph(self, vertices: np.ndarray):
