@@ -174,12 +174,13 @@ def test_a_mouse_drag_in_jupyterlab_moves_the_highlight(lab, tmp_path, channel):
         finally:
             browser.close()
 
-    # Dragging shows many frames, at the widget's own resolution, each a newer position.
+    # Dragging shows the drag live: frames of intermediate positions before the release, at
+    # the widget's own resolution (how many a second is speed: benchmarks/bench_browser.py).
     drag = harness.analyse(log, json.loads(frames_out.read_text()), t0, t1)
     print(f"\nin the page, {harness.summary(drag)}; the finished frame {t_crisp:.0f} ms"
           f" after the last move\n{harness.breakdown(drag)}")
     assert drag["moves"] >= MOVES // 2 and drag["unanswered"] == 0
-    assert drag["frames_during_drag"] >= 6 and drag["distinct_positions_shown"] >= 6
+    assert drag["frames_during_drag"] >= 2 and drag["distinct_positions_shown"] >= 2
     assert drag["frame_sizes"] == [(SIZE - 2, SIZE - 2)]  # the image inside its 1 px border
     # Over the link the frames are put on the editor's canvas; over the comm, image sources.
     during = {shown[2] == "canvas" for shown in log["shown"] if t0 <= shown[1] <= t1}
