@@ -98,6 +98,7 @@ class LookupField:
         self.edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
                             for a, b in ((0, 1), (1, 2), (2, 0))], axis=0) if len(faces) \
             else np.zeros(0)
+        self._max_edge = float(self.edge.max(initial=0.0))
         empty = State((), rest.p, np.asarray(rest_normals, np.float64), Lattice.empty())
         self._cache: dict[tuple, State] = {(): empty}
         self._recent: list[tuple] = []  # cached stacks but the empty one, oldest use first
@@ -170,7 +171,7 @@ class LookupField:
         # distances pick a few candidates cheaply, the exact distance decides among them.
         centre = np.asarray(edit.center, np.float64)
         d = self.rest.p - centre
-        reach = radius * 1.001 + float(self.edge.max(initial=0.0))
+        reach = radius * 1.001 + self._max_edge
         near = np.einsum("ij,ij->i", d, d) < reach * reach
         candidates = np.flatnonzero(np.take(near, self.faces).any(axis=1))
         keep = np.zeros(len(candidates), bool)
