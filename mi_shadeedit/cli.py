@@ -20,11 +20,11 @@ from .errors import ShadeEditError
 from .fileio import (
     IMAGE_EXTENSIONS,
     Terminated,
-    atomic_output,
     check_output,
     check_resolution,
     scene_inputs,
     sigterm_raises,
+    write_image,
 )
 from .scenes_path import bundled_names, bundled_scene, resolve_input
 from .values import MAX_SPP, mitsuba_message, number, one_line, parse_number
@@ -111,27 +111,6 @@ def _size(text: str) -> int:
 
 
 # -------------------------------------------------------------------- output
-def write_image(path: Path, image) -> None:
-    """Write an (H, W, 3) float image (EXR linear; PNG/JPEG sRGB 8-bit) atomically.
-
-    The suffix may be in any case (``out.PNG``): the temporary file is given a lower-case one,
-    which is all Mitsuba's writer understands.
-    """
-    import mitsuba as mi
-    import numpy as np
-
-    image = np.asarray(image)
-    if image.ndim != 3 or not np.isfinite(image).all():
-        raise ShadeEditError("the image holds NaN or Inf values; nothing was written")
-    check_resolution(image.shape[1], image.shape[0])
-    with atomic_output(path) as tmp:
-        try:
-            mi.util.write_bitmap(tmp, image, write_async=False)
-        except (RuntimeError, ValueError, OSError) as e:
-            raise ShadeEditError(f"cannot write {one_line(str(path))}: "
-                                 f"{mitsuba_message(e)}") from None
-
-
 def _check_lights(session) -> None:
     """Refuse lights Mitsuba would silently turn off (a zero or non-finite direction)."""
     import numpy as np

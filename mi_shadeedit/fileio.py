@@ -20,7 +20,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from .errors import ShadeEditError
-from .values import number, one_line
+from .values import mitsuba_message, number, one_line
 
 #: Image formats the writers produce, chosen by suffix (any case).
 IMAGE_EXTENSIONS = (".png", ".exr", ".jpg", ".jpeg")
@@ -236,3 +236,24 @@ def atomic_output(path: str | os.PathLike) -> Iterator[str]:
         finally:
             if tmp is not None and os.path.exists(tmp):
                 os.remove(tmp)
+
+
+def write_image(path: str | os.PathLike, image) -> None:
+    """Write an (H, W, 3) float image (EXR linear; PNG/JPEG sRGB 8-bit) atomically.
+
+    The suffix may be in any case (``out.PNG``): the temporary file is given a lower-case one,
+    which is all Mitsuba's writer understands.
+    """
+    import mitsuba as mi
+    import numpy as np
+
+    image = np.asarray(image)
+    if image.ndim != 3 or not np.isfinite(image).all():
+        raise ShadeEditError("the image holds NaN or Inf values; nothing was written")
+    check_resolution(image.shape[1], image.shape[0])
+    with atomic_output(path) as tmp:
+        try:
+            mi.util.write_bitmap(tmp, image, write_async=False)
+        except (RuntimeError, ValueError, OSError) as e:
+            raise ShadeEditError(f"cannot write {one_line(str(path))}: "
+                                 f"{mitsuba_message(e)}") from None

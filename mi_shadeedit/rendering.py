@@ -100,7 +100,7 @@ class _Progress:
 
 
 def render_passes(scene, sensor, spp: int, seed: int = 0, progress: bool = False,
-                  integrator=None) -> np.ndarray:
+                  integrator=None, on_pass=None) -> np.ndarray:
     """Render ``scene`` from ``sensor`` with ``spp`` samples per pixel, in passes.
 
     Parameters
@@ -114,6 +114,9 @@ def render_passes(scene, sensor, spp: int, seed: int = 0, progress: bool = False
     progress
         Show a tqdm bar on stderr once the render has taken, or is estimated to take, over a
         second.
+    on_pass
+        Called after each pass with the samples per pixel done so far and ``spp`` (the
+        editor's progress bar).
 
     Returns
     -------
@@ -143,6 +146,8 @@ def render_passes(scene, sensor, spp: int, seed: int = 0, progress: bool = False
                 total = image.astype(np.float64) * n if total is None else total + image * n
             done += n
             bar.advance(n, seconds / n)
+            if on_pass is not None:
+                on_pass(done, spp)
         ok = True
     finally:
         bar.close(ok)
