@@ -324,11 +324,49 @@ def _add_render(sub) -> None:
     r.set_defaults(func=cmd_render)
 
 
+def cmd_edit(args) -> None:
+    scene = resolve_input(args.scene, "scene file")
+    edits = resolve_input(args.edits, "edit file") if args.edits else None
+
+    from .session import Session
+    from .ui.app import App, serve
+
+    session = Session(scene, variant=args.variant, **dict(args.define or []))
+    if edits is not None:
+        session.load_edits(edits)
+    stem = Path(args.scene).stem
+    app = App(session, size=args.size_wh, spp=args.spp or 16, port=args.port,
+              edits_path=edits or Path(f"{stem}.edits.json"),
+              render_path=Path(f"{stem}.png"), title=Path(args.scene).name)
+    serve(app, open_browser=not args.no_browser)
+
+
+def _add_edit(sub) -> None:
+    e = sub.add_parser("edit", help="edit a scene's shading in your browser (a local web app)",
+                       description="Serve the editor on 127.0.0.1 and open it in the browser:"
+                       " drag, orbit, tools, undo, save and load edit files, render to a file."
+                       " Ctrl-C stops it (unsaved edits are saved first).")
+    e.add_argument("scene", help="any Mitsuba XML scene with shadeedit materials, or a bundled"
+                                 " scene's name")
+    e.add_argument("--edits", help="edit file to start from (and save to)")
+    e.add_argument("--size", dest="size_wh", type=_resolution, default=(512, 512),
+                   metavar="WxH", help="the view's size in the page (default: 512x512)")
+    e.add_argument("--spp", type=_spp, help="samples per pixel of a frame at rest"
+                                            " (default: 16)")
+    e.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: any free)")
+    e.add_argument("--no-browser", action="store_true", help="print the address only")
+    e.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb)")
+    e.add_argument("-D", dest="define", action="append", type=_define, metavar="KEY=VALUE",
+                   help="set a scene <default> parameter, like mitsuba -D (repeatable)")
+    e.set_defaults(func=cmd_edit)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``shadeedit`` argument parser (one-line errors, exit status 2)."""
     p = _Parser(prog="shadeedit", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_render(sub)
+    _add_edit(sub)
 
     d = sub.add_parser("demo", help="render the paper's Fig. 4 (unedited, edited, two views)"
                                     " to demo.png", description="Render the paper's Fig. 4"
