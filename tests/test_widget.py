@@ -1,22 +1,19 @@
-"""The Jupyter editor, driven through jupyter_rfb's own event and frame hooks (no browser).
+"""The editor (the Jupyter widget; the app shares its core), driven by the page's messages.
 
-The events are the dicts jupyter_rfb's front end sends (logical pixels, y down); get_frame is
-what it would display, and ``_rfb_maybe_draw`` is jupyter_rfb's own pacing (what it draws when
-the page acknowledges frames). Every gesture is compared with the Session API doing the same.
+The events are the dicts the editor's front end sends (logical pixels, y down); get_frame is
+what it would display, and the pacer decides what is drawn when the page acknowledges frames.
+Every gesture is compared with the Session API doing the same.
 """
 
 import shutil
 import subprocess
 from pathlib import Path
 
-import ipywidgets
-import jupyter_rfb.widget
 import numpy as np
 import pytest
 from conftest import ROOT, SPHERE_XML
 
 import mi_shadeedit as se
-from mi_shadeedit import widget
 from mi_shadeedit.widget import BACKGROUND, Editor
 
 SIZE = (96, 96)
@@ -51,14 +48,14 @@ def _srgb8(linear):
 
 def _rest(e):
     """Let the pointer count as resting (as rest_seconds without a move would)."""
-    e._moved_at = -np.inf
+    e.gestures.moved_at = -np.inf
 
 
 def _frames_until_done(e, limit=32):
     frames = []
     for _ in range(limit):
         _rest(e)
-        frames.append((e.get_frame(), e.frame_spp, e.quality))
+        frames.append((e.get_frame(), e.frame_spp, e.frame_spp >= e.spp))
         if e.frame_spp >= e.spp:
             break
     return frames
@@ -109,14 +106,14 @@ def test_moves_are_coalesced_the_newest_is_drawn(monkeypatch):
     e = _editor()
     e.handle_event(_event("pointer_down", 40.5, 40.5))
     targets = []
-    preview = e._drag.preview
-    monkeypatch.setattr(e._drag, "preview", lambda p: (targets.append(p), preview(p))[1])
+    preview = e.gestures.drag.preview
+    monkeypatch.setattr(e.gestures.drag, "preview", lambda p: (targets.append(p), preview(p))[1])
     for x in (44, 47, 51, 55):  # four moves reach the kernel while it renders
         e.handle_event(_event("pointer_move", x + 0.5, 50.5, timestamp=x))
     assert targets == [] and len(e.session.edits) == 0  # nothing applied yet
     e.get_frame()
     assert len(targets) == 1  # one edit step, to the newest position
-    assert e._event_time == 55  # the frame answers the newest move
+    assert e.gestures.event_time == 55  # the frame answers the newest move
     e.handle_event(_event("pointer_up", 55.5, 50.5))
     twin = _twin()
     twin.drag_pixels((40, 40), (55, 50))
@@ -127,7 +124,7 @@ def test_frames_refine_to_spp_and_the_last_is_lossless():
     e = _editor(spp=8)
     frames = _frames_until_done(e)
     assert [spp for _, spp, _ in frames] == [1, 2, 4, 8]  # each pass doubles the samples
-    assert [q for *_, q in frames] == [widget.JPEG_QUALITY] * 3 + [100]  # 100: PNG
+    assert [q for *_, q in frames] == [False] * 3 + [True]  # finished: lossless over the comm
     done, _, _ = frames[-1]
     _rest(e)
     np.testing.assert_array_equal(e.get_frame(), done)  # finished: the same frame again
@@ -165,28 +162,41 @@ def test_a_pointer_that_rests_refines_with_the_button_down():
     assert len(e.session.edits) == 1
     e.handle_event(_event("pointer_up", 55.5, 50.5))  # release: nothing left to draw
     _rest(e)
-    assert e.get_frame() is not None and e.frame_spp == 4 and e.quality == 100
+    assert e.get_frame() is not None and e.frame_spp == 4
 
 
-def test_jupyter_rfb_keeps_one_frame_in_flight(monkeypatch):
-    """jupyter_rfb's own pacing: a new frame only once the page acknowledged the last."""
+def test_one_frame_in_flight_a_new_one_once_the_page_showed_the_last(monkeypatch):
+    """The pacer: a frame is drawn when asked for and the page acknowledged the last."""
     sent = []
-    monkeypatch.setattr(ipywidgets.Widget, "send",
-                        lambda self, content, buffers=None: sent.append(content))
     e = _editor()
-    e._has_visible_views = True
+    monkeypatch.setattr(e, "send", lambda content, buffers=None: sent.append(content))
+    e.pacer.connected = True
     e.handle_event(_event("pointer_down", 40.5, 40.5, timestamp=10.0))
     e.handle_event(_event("pointer_move", 50.5, 45.5, timestamp=10.5))
-    e._rfb_maybe_draw()
-    assert [m["index"] for m in sent] == [1]
-    assert sent[0]["shadeedit"] == {"t": 10.5, "spp": 1}  # the move it shows, on the page's clock
+    e.pacer._maybe_draw()
+    frames = [m for m in sent if m["type"] == "frame"]
+    assert [m["index"] for m in frames] == [1]
+    assert (frames[0]["t"], frames[0]["spp"]) == (10.5, 1)  # the move it shows, page clock
     e.handle_event(_event("pointer_move", 55.5, 50.5, timestamp=11.0))
-    e._rfb_maybe_draw()
-    assert len(sent) == 1  # the first is not acknowledged yet
-    e._frame_feedback = {"index": 1, "timestamp": 0.0, "localtime": 0.0}
-    e._rfb_maybe_draw()
-    assert [m["index"] for m in sent] == [1, 2] and sent[1]["shadeedit"]["t"] == 11.0
-    assert len(e.session.edits) == 1 and sent[1]["mimetype"] == "image/jpeg"
+    e.pacer._maybe_draw()
+    assert len([m for m in sent if m["type"] == "frame"]) == 1  # not acknowledged yet
+    e.handle_message({"type": "ack", "index": 7})  # not a frame sent: ignored
+    e.pacer._maybe_draw()
+    assert len([m for m in sent if m["type"] == "frame"]) == 1
+    e.handle_message({"type": "ack", "index": 1})
+    e.pacer._maybe_draw()
+    frames = [m for m in sent if m["type"] == "frame"]
+    assert [m["index"] for m in frames] == [1, 2] and frames[1]["t"] == 11.0
+    assert len(e.session.edits) == 1 and frames[1]["format"] == "jpeg"  # over the comm
+    # The state goes with the frames: the tool, undo, the edit count (once released).
+    e.handle_event(_event("pointer_up", 55.5, 50.5, timestamp=11.5))
+    states = [m for m in sent if m["type"] == "state"]
+    assert states and states[-1]["edits"] == 1 and states[-1]["can_undo"]
+    # A page that reloads says hello: nothing is in flight to it, it gets a whole frame.
+    e.pacer.requested = True
+    e.handle_message({"type": "hello", "origin": "http://localhost:8888"})
+    e.pacer._maybe_draw()
+    assert [m["index"] for m in sent if m["type"] == "frame"] == [1, 2, 3]
 
 
 def test_undo_and_redo_keys_restore_frames_exactly():
@@ -269,16 +279,14 @@ def test_stray_and_failing_events_never_raise(monkeypatch):
     def broken(*args, **kwargs):
         raise se.ShadeEditError("no surface here")
 
-    printed = []
-    monkeypatch.setattr(e, "print", lambda *a, **k: printed.append(a))
     # A drag in progress whose next step fails: the image shows the stack as it is.
     e.handle_event(_event("pointer_down", 40.5, 40.5))
     e.handle_event(_event("pointer_move", 50.5, 45.5))
     e.get_frame()
-    monkeypatch.setattr(e._drag, "preview", broken)
+    monkeypatch.setattr(e.gestures.drag, "preview", broken)
     e.handle_event(_event("pointer_move", 55.5, 50.5))
     assert e.get_frame() is not None  # the step fails inside the draw: still a frame
-    assert e.message == "no surface here" and printed and not e.interacting
+    assert e.message == "no surface here" and not e.interacting
     mesh = e.session.editable()
     shown = np.array(e.session.params[mesh.key_position]).reshape(-1, 3)
     want = mesh.field.evaluate(e.session.edits.drags, e.session.edits.mode)[0]
@@ -287,17 +295,19 @@ def test_stray_and_failing_events_never_raise(monkeypatch):
     e.handle_event(_event("pointer_down", 40.5, 40.5))
     assert not e.interacting
     # A render that fails is shown too, and gives no frame.
-    monkeypatch.setattr(e, "_render_pass", broken)
+    monkeypatch.setattr(e.progressive, "render_pass", broken)
     e.handle_event({"event_type": "key_down", "key": "r", "modifiers": ()})
-    printed.clear()
-    assert e.get_frame() is None and printed
+    e.gestures.message = ""
+    assert e.get_frame() is None and e.message == "no surface here"
 
 
 @pytest.mark.parametrize("kw, match", [({"size": (4, 4)}, "size"), ({"size": 5}, "size"),
                                        ({"spp": 0}, "spp"), ({"drag_scale": 0}, "drag_scale"),
                                        ({"background": -1}, "background"),
                                        ({"kernel": "gauss"}, "kernel"),
-                                       ({"radius": -1.0}, "radius")])
+                                       ({"radius": -1.0}, "radius"),
+                                       ({"size": (10**6, 10**6)}, "too large: at most"),
+                                       ({"size": (3000, 3000)}, "too large: at most")])
 def test_bad_settings_are_one_line_errors(kw, match):
     with pytest.raises(se.ShadeEditError, match=match):
         Editor(SPHERE_XML, **kw)
@@ -322,13 +332,13 @@ def test_a_session_can_be_handed_over():
     assert e.session is s and len(s.edits) == 1
 
 
-def test_the_front_end_additions_apply_to_the_installed_jupyter_rfb(tmp_path):
-    assert Editor._esm == jupyter_rfb.widget.JS + "\n" + widget.FRONT_END_ADDITIONS
-    assert widget.front_end("export default () => {}") == "export default () => {}"
-    # The R key: jupyter_rfb's input handler clears `this.focus_el`, which the additions
-    # define (jupyter_rfb 1.0.2 has no such property: every printable key threw).
-    assert "this.focus_el.value = ''" in jupyter_rfb.widget.JS
-    assert "'focus_el'" in widget.FRONT_END_ADDITIONS
+def test_the_widget_and_the_app_load_one_front_end_module(tmp_path):
+    from mi_shadeedit.ui.app import STATIC
+
+    source = (STATIC / "editor.js").read_text()
+    assert str(Editor._esm) == source  # the widget's module is the file, as the app serves it
+    assert "export default { render }" in source and "export function mount" in source
+    assert "/static/editor.js" in (STATIC / "index.html").read_text()
     # The module parses (node ships with Playwright, the test extra).
     node = shutil.which("node")
     try:
@@ -339,9 +349,9 @@ def test_the_front_end_additions_apply_to_the_installed_jupyter_rfb(tmp_path):
     except ImportError:
         pass
     if node is None:
-        pytest.skip("no node to check the JavaScript with")
+        pytest.fail("no node to check the JavaScript with (Playwright ships one)")
     module = tmp_path / "editor.mjs"
-    module.write_text(Editor._esm)
+    module.write_text(source)
     subprocess.run([node, "--check", str(module)], check=True, capture_output=True)
 
 
@@ -360,7 +370,7 @@ def test_operator_tools_make_operator_edits_from_the_pointer():
     grab = (40.5, 40.5)
     scale = _gesture(e, "s", grab, (40.5, 10.5))  # 30 px up: the factor doubles every 60
     assert isinstance(scale, Scale) and abs(scale.factor - 2 ** 0.5) < 1e-9
-    assert np.allclose(scale.center, e.session.pick(*e._pixel(*grab),
+    assert np.allclose(scale.center, e.session.pick(*e.gestures.pixel(*grab),
                                                      sensor=e.camera(False)).point)
     shrink = _gesture(e, "s", grab, (40.5, 70.5))
     assert isinstance(shrink, Scale) and shrink.factor < 1
@@ -387,7 +397,7 @@ def test_the_editor_edits_the_object_under_the_pointer_and_orbits_about_it():
     spots = {}
     for y in range(4, 60, 3):
         for x in range(4, 92, 3):
-            p = s.pick(*e._pixel(x, y), sensor=e.camera(False))
+            p = s.pick(*e.gestures.pixel(x, y), sensor=e.camera(False))
             if p is not None and p.shape not in spots:
                 spots[p.shape] = (x + 0.5, y + 0.5)
     assert set(spots) == {"knot", "torus"}

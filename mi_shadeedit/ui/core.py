@@ -169,7 +169,23 @@ class EditorCore:
 
     @property
     def interacting(self) -> bool:
+        """A button is down."""
         return self.gestures.interacting
+
+    @property
+    def azimuth(self) -> float:
+        """Degrees the view has orbited about :attr:`orbit_center`, around the up axis."""
+        return self.gestures.azimuth
+
+    @property
+    def elevation(self) -> float:
+        """Degrees the view has orbited up (negative: down)."""
+        return self.gestures.elevation
+
+    @property
+    def orbit_center(self) -> np.ndarray:
+        """The world point the view orbits about: the object picked last."""
+        return self.gestures.orbit_center
 
     def frame_resolution(self, interacting: bool | None = None) -> tuple[int, int]:
         return self.gestures.frame_resolution(interacting)
