@@ -11,12 +11,15 @@ Three things differ from a plain ``mi.load_file``:
   plugin name, made unique), and its ``to_world`` is recorded before Mitsuba bakes it into
   the vertices: edits live in the shape's own (object) coordinates and follow it when the
   scene moves it.
+- **Image size.** ``width`` and ``height`` set the film size of every scene, also of one that
+  declares no ``<default>`` for them (Mitsuba would refuse them as unused parameters).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +28,10 @@ import numpy as np
 
 from .errors import ShadeEditError
 from .meshfiles import checked_mesh_file
+from .values import parse_number, show
+
+#: Scene parameters that always set the film size, whether or not the scene declares them.
+FILM_SIZE = ("width", "height")
 
 
 @dataclass
@@ -115,12 +122,96 @@ def _resolving_from(folder: Path):
             resolver.append(entry)
 
 
+def parameter_text(key: str, value) -> str:
+    """A scene parameter as the text Mitsuba's ``-D key=value`` takes.
+
+    Strings (and paths) pass as they are, booleans become ``true``/``false``, finite numbers their
+    shortest form, and sequences of numbers (a light direction) ``x, y, z``.
+
+    Raises
+    ------
+    ShadeEditError
+        Naming ``key``, for None, NaN or infinite numbers, and any other type.
+    """
+    from .values import number
+
+    what = f"scene parameter {key}"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, os.PathLike):  # a file name, e.g. of a mesh
+        return os.fspath(value)
+    if isinstance(value, bool | np.bool_):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple | np.ndarray):
+        items = np.asarray(value, dtype=object).ravel()
+        if len(items) == 0:
+            raise ShadeEditError(f"{what} is an empty sequence; give a value")
+        return ", ".join(repr(number(v, f"{what}[{i}]")) for i, v in enumerate(items))
+    if value is None or not np.isscalar(value):
+        raise ShadeEditError(f"{what} must be a string or number(s), got {show(value)}")
+    v = number(value, what)
+    return str(int(v)) if isinstance(value, int | np.integer) else repr(v)
+
+
+def film_size(params: dict) -> dict[str, int]:
+    """The checked ``width``/``height`` among ``params`` (strings, as from ``-D``, or ints).
+
+    Raises
+    ------
+    ShadeEditError
+        Naming ``image width``/``image height``, if one is not an integer from 1 to 16384.
+    """
+    from .fileio import MAX_SIDE, check_resolution
+
+    size = {}
+    for key in FILM_SIZE:
+        if key in params:
+            value = params[key]
+            what = f"image {key}"
+            if isinstance(value, str):
+                value = parse_number(value, what, lo=1, hi=MAX_SIDE, integer=True)
+            size[key] = value
+    w, h = check_resolution(size.get("width", 1), size.get("height", 1))
+    return {k: v for k, v in (("width", w), ("height", h)) if k in size}
+
+
+def _unused(e: Exception) -> set[str]:
+    """The parameter names Mitsuba's parser refused as unused ("Found unused parameters")."""
+    text = str(e)
+    return set(re.findall(r"\$(\w+)=", text)) if "unused parameters" in text else set()
+
+
+def _set_film_size(state, size: dict[str, int]) -> None:
+    """Write ``width``/``height`` into every film of a parsed scene, before it is built."""
+    for node in state.nodes:
+        if node.type == mi.ObjectType.Film:
+            for key, value in size.items():
+                node.props[key] = int(value)
+
+
 def load_scene(path: str | os.PathLike, **params) -> LoadedScene:
-    """Load an XML scene for editing; ``params`` set its ``<default>`` values (as strings)."""
+    """Load an XML scene for editing; ``params`` set its ``<default>`` values.
+
+    ``width`` and ``height`` set the size of its films even where the scene declares no
+    ``<default>`` for them. Values are strings (as ``-D`` gives them), numbers or sequences of
+    numbers (see :func:`parameter_text`).
+    """
     path = Path(path)
+    size = film_size(params)
+    texts = {k: parameter_text(k, v) for k, v in params.items()}
+    cfg = _config()
     with _resolving_from(path.resolve().parent):
-        state = mi.parser.parse_file(_config(), str(path),
-                                     **{k: str(v) for k, v in params.items()})
+        try:
+            state = mi.parser.parse_file(cfg, str(path), **texts)
+        except RuntimeError as e:
+            unused = _unused(e) & set(size)
+            if not unused:
+                raise
+            # A scene without <default name="width"/>: the size goes into its films below
+            # (another unused parameter fails again, named alone).
+            state = mi.parser.parse_file(cfg, str(path),
+                                         **{k: v for k, v in texts.items() if k not in unused})
+        _set_film_size(state, size)
         scene, shapes = _instantiate(state)
     if not isinstance(scene, mi.Scene):
         raise ShadeEditError(f"{path} describes a {type(scene).__name__}, not a scene")
