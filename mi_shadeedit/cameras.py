@@ -9,9 +9,41 @@ import numpy as np
 
 from .errors import ShadeEditError
 from .loading import load_dict
+from .values import show
 
 #: An orbiting editor makes a new sensor per frame: keep only the most recent ones.
 MAX_CACHED = 16
+
+
+def checked_resolution(value, what: str = "resolution") -> tuple[int, int]:
+    """An image size ``(width, height)``: two integers within the size limits.
+
+    Parameters
+    ----------
+    value
+        A pair of integers (a tuple, list, array or a film's ``crop_size()``).
+    what
+        Its name in messages (``"resolution"``, ``"sensor's film size"``).
+
+    Raises
+    ------
+    ShadeEditError
+        Naming ``what``, if ``value`` is not two integers, or a side is outside 1 to
+        :data:`~mi_shadeedit.fileio.MAX_SIDE`, or there are more than ``MAX_PIXELS`` pixels.
+    """
+    from .fileio import check_resolution
+
+    try:
+        items = None if isinstance(value, str | bytes | dict) else list(value)
+    except TypeError:
+        items = None
+    if items is None or len(items) != 2:
+        raise ShadeEditError(f"{what} must be (width, height): two integers, got {show(value)}")
+    items = [v.item() if isinstance(v, np.generic) else v for v in items]
+    try:
+        return check_resolution(*items)
+    except ShadeEditError as e:
+        raise ShadeEditError(f"{what} {show(tuple(items))}: {e}") from None
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -60,12 +92,8 @@ class Cameras:
         4x4 camera-to-world matrix) replaces the scene camera's placement before the orbit.
         With ``alpha``, its film also records coverage (RGBA).
         """
-        try:
-            res = tuple(int(x) for x in (resolution or self.resolution))
-        except (TypeError, ValueError):
-            raise ShadeEditError(f"resolution must be two integers, got {resolution!r}") from None
-        if len(res) != 2 or min(res) < 1:
-            raise ShadeEditError(f"resolution must be two positive integers, got {resolution}")
+        res = (checked_resolution(self.resolution, "the scene's film size") if resolution is None
+               else checked_resolution(resolution))
         if (res == self.resolution and not azimuth and not elevation and not alpha
                 and base is None):
             return self.sensor

@@ -20,7 +20,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from .errors import ShadeEditError
-from .values import mitsuba_message, number, one_line
+from .values import file_path, mitsuba_message, number, one_line
 
 #: Image formats the writers produce, chosen by suffix (any case).
 IMAGE_EXTENSIONS = (".png", ".exr", ".jpg", ".jpeg")
@@ -76,19 +76,19 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def _check_folder(folder: Path, shown: str) -> None:
+def _check_folder(folder: Path, shown: str, what: str = "output") -> None:
     if not folder.exists():
-        raise ShadeEditError(f"output folder does not exist: {one_line(str(folder))}")
+        raise ShadeEditError(f"{what} folder does not exist: {one_line(str(folder))}")
     if not folder.is_dir():
-        raise ShadeEditError(f"cannot write to {shown}: {one_line(str(folder))} is a file,"
+        raise ShadeEditError(f"cannot write {what} {shown}: {one_line(str(folder))} is a file,"
                              " not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise ShadeEditError(f"cannot write to {shown}: folder {one_line(str(folder))} is not"
-                             " writable")
+        raise ShadeEditError(f"cannot write {what} {shown}: folder {one_line(str(folder))} is"
+                             " not writable")
     try:  # os.access does not know read-only file systems, and root passes it everywhere
         fd, probe = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX, suffix=".probe")
     except OSError as e:
-        raise ShadeEditError(f"cannot write to {shown}: cannot create files in"
+        raise ShadeEditError(f"cannot write {what} {shown}: cannot create files in"
                              f" {one_line(str(folder))} ({e.strerror or e})") from None
     os.close(fd)
     os.remove(probe)
@@ -97,7 +97,8 @@ def _check_folder(folder: Path, shown: str) -> None:
 def check_output(
     path: str | os.PathLike,
     inputs: Iterable[str | os.PathLike] = (),
-    kinds: Iterable[str] = IMAGE_EXTENSIONS,
+    kinds: Iterable[str] | None = IMAGE_EXTENSIONS,
+    what: str = "output",
 ) -> Path:
     """Check that ``path`` can be written, without touching anything.
 
@@ -109,7 +110,10 @@ def check_output(
         Files read by the same command; the output may not be any of them (also through a
         hard or symbolic link).
     kinds
-        Accepted suffixes, compared case-insensitively (``out.PNG`` is a PNG).
+        Accepted suffixes, compared case-insensitively (``out.PNG`` is a PNG); None: any.
+    what
+        The path's name in messages: ``"output"`` (the command's ``-o``), or the name of the
+        argument that gave it (``"path"``).
 
     Returns
     -------
@@ -119,27 +123,28 @@ def check_output(
     Raises
     ------
     ShadeEditError
-        If the suffix is not accepted, the path is a folder or a special file, its folder
-        does not exist or cannot be written, the file is read-only, or it is an input.
+        If the path is not a path (None, a number), the suffix is not accepted, the path is
+        a folder or a special file, its folder does not exist or cannot be written, the file
+        is read-only, or it is an input.
     """
-    out = Path(path)
+    out = file_path(path, what)
     shown = one_line(str(out))
-    kinds = tuple(k.lower() for k in kinds)
+    kinds = None if kinds is None else tuple(k.lower() for k in kinds)
     for inp in inputs:
         if inp is not None and _same_file(out, Path(inp)):
-            raise ShadeEditError(f"output {shown} is an input file of this command; choose"
+            raise ShadeEditError(f"{what} {shown} is an input file of this command; choose"
                                  " another output path")
     target = Path(os.path.realpath(out)) if out.is_symlink() else out
     if target.is_dir():
-        raise ShadeEditError(f"output {shown} is a folder; give a file name such as"
-                             f" {one_line(str(out / ('render' + kinds[0])))}")
-    if out.suffix.lower() not in kinds:
-        raise ShadeEditError(f"output must end in {', '.join(kinds)} (any case): {shown}")
+        example = f"such as {one_line(str(out / ('render' + kinds[0])))}" if kinds else "in it"
+        raise ShadeEditError(f"{what} {shown} is a folder; give a file name {example}")
+    if kinds is not None and out.suffix.lower() not in kinds:
+        raise ShadeEditError(f"{what} must end in {', '.join(kinds)} (any case): {shown}")
     if target.exists() and not target.is_file():
-        raise ShadeEditError(f"output {shown} exists and is not a regular file")
+        raise ShadeEditError(f"{what} {shown} exists and is not a regular file")
     if target.exists() and not target.stat().st_mode & 0o222:
-        raise ShadeEditError(f"output {shown} is read-only; nothing was written")
-    _check_folder(Path(os.path.abspath(target)).parent, shown)
+        raise ShadeEditError(f"{what} {shown} is read-only; nothing was written")
+    _check_folder(Path(os.path.abspath(target)).parent, shown, what)
     return out
 
 
@@ -205,7 +210,7 @@ def _mkstemp_blocking_signals(folder: str, suffix: str) -> str:
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | os.PathLike) -> Iterator[str]:
+def atomic_output(path: str | os.PathLike, what: str = "output") -> Iterator[str]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``.
 
     The temporary file's suffix is the target's in lower case (writers such as Mitsuba's pick
@@ -213,13 +218,21 @@ def atomic_output(path: str | os.PathLike) -> Iterator[str]:
     ``open(path, "w")`` would give. A symbolic link at ``path`` is written through. On any
     exception, Ctrl-C or SIGTERM (which raises :class:`Terminated` meanwhile) the temporary
     file is removed and ``path`` is left as it was.
+
+    Raises
+    ------
+    ShadeEditError
+        Naming ``what`` (the argument that gave the path), if ``path`` is not a path, is a
+        folder, or its folder does not exist or takes no new file.
     """
-    path = os.fspath(path)
+    path = os.fspath(file_path(path, what))
     if os.path.islink(path):
         path = os.path.realpath(path)
+    if os.path.isdir(path):
+        raise ShadeEditError(f"{what} {one_line(path)} is a folder; give a file name in it")
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise ShadeEditError(f"output folder does not exist: {one_line(folder)}")
+        raise ShadeEditError(f"{what} folder does not exist: {one_line(folder)}")
     suffix = os.path.splitext(path)[1].lower()
     with sigterm_raises():
         tmp = None
@@ -228,7 +241,7 @@ def atomic_output(path: str | os.PathLike) -> Iterator[str]:
                 tmp = _mkstemp_blocking_signals(folder, suffix)
             except OSError as e:
                 raise ShadeEditError(
-                    f"cannot write to {one_line(path)}: {e.strerror or e}"
+                    f"cannot write {what} {one_line(path)}: {e.strerror or e}"
                 ) from None
             yield tmp
             os.chmod(tmp, _default_mode())

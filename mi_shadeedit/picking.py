@@ -27,9 +27,10 @@ def pixel_ray(sensor: mi.Sensor, x: float, y: float):
     try:
         x, y = float(x), float(y)
     except (TypeError, ValueError):
-        raise ShadeEditError(f"pixel coordinates must be numbers, got ({x!r}, {y!r})") from None
+        raise ShadeEditError(f"pixel coordinates (x, y) must be numbers, got ({x!r}, {y!r})") \
+            from None
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise ShadeEditError(f"pixel coordinates must be finite, got ({x}, {y})")
+        raise ShadeEditError(f"pixel coordinates (x, y) must be finite, got ({x}, {y})")
     w, h = (int(v) for v in sensor.film().crop_size())
     # Opaque: a literal pixel position would compile new kernels for every pick.
     position = dr.opaque(mi.Point2f, ((x + 0.5) / w, (y + 0.5) / h))

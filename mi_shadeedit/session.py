@@ -24,7 +24,10 @@ from .edits.evaluate import MODES
 from .errors import ShadeEditError
 from .loading import load_dict, load_scene
 from .picking import cast, nearest_on_screen
-from .values import mitsuba_message
+from .values import choice, mitsuba_message, number, point3, show, string
+
+#: The keyword arguments a drag takes besides its points (see :meth:`Session.drag`).
+KERNEL_ARGS = ("kernel", "radius", "distance")
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,7 @@ class DragInProgress:
 
     def preview(self, target) -> Drag | None:
         """Move the drag's target; the scene shows the result (None: back at the source)."""
-        target = tuple(float(v) for v in target)
+        target = point3(target, "target")
         if np.linalg.norm(np.subtract(target, self.source)) == 0:
             return self.show(None)
         editable = self.session.shapes[self.shape]
@@ -116,7 +119,14 @@ class Session:
     mode
         Edit composition, ``"sequential"`` (default) or ``"paper"``.
     **scene_params
-        Values for the scene's ``<default>`` parameters, like Mitsuba's ``-D key=value``.
+        Values for the scene's ``<default>`` parameters, like Mitsuba's ``-D key=value``
+        (strings, numbers or sequences of numbers). ``width`` and ``height`` set the image size
+        of any scene, also of one that declares no ``<default>`` for them.
+
+    Raises
+    ------
+    ShadeEditError
+        For every bad argument (naming it), and a scene that cannot be loaded.
 
     Examples
     --------
@@ -133,9 +143,12 @@ class Session:
         mode: str = "sequential",
         **scene_params,
     ):
+        if variant is not None:
+            string(variant, "variant", "a Mitsuba variant's name such as 'llvm_ad_rgb'")
+        choice(mode, "mode (the edit mode)", MODES)
+        if shape is not None:
+            string(shape, "shape", "a shape id (a string)")
         register(variant)
-        if mode not in MODES:
-            raise ShadeEditError(f"unknown edit mode {mode!r}; use one of {', '.join(MODES)}")
         path = _scene_file(scene_path)
         self.scene_path = path
         try:
@@ -182,6 +195,7 @@ class Session:
 
     # ------------------------------------------------------------ shapes
     def _check_shape(self, shape_id: str) -> EditableShape:
+        string(shape_id, "shape", "a shape id (a string)")
         if shape_id in self.shapes:
             return self.shapes[shape_id]
         if shape_id in self.unsupported:
@@ -195,7 +209,7 @@ class Session:
 
     def editable(self, shape: str | None = None) -> EditableShape:
         """The editable shape ``shape`` (default: the session's default shape)."""
-        shape = shape or self.default_shape
+        shape = self.default_shape if shape is None else shape
         if shape is None:
             if self.unsupported:
                 return self._check_shape(next(iter(self.unsupported)))
@@ -226,7 +240,7 @@ class Session:
         ``fast`` (a drag in progress): the faces the newest edit reaches may show their
         corners' lookup interpolated until an exact apply (every render makes one).
         """
-        targets = [self.shapes[shape]] if shape else list(self.shapes.values())
+        targets = list(self.shapes.values()) if shape is None else [self._check_shape(shape)]
         changed = False
         for editable in targets:
             if isinstance(editable, EditableMesh):
@@ -291,6 +305,7 @@ class Session:
         :attr:`Edits.default_kernel`), ``radius`` (default ``3 |A - B|``) and ``distance``
         ("euclidean", the paper's and the default, or "geodesic").
         """
+        _check_kernel_args(kernel_args, "drag")
         editable = self.editable(shape)
         kernel_args.setdefault("kernel", editable.edits.default_kernel)
         drag = editable.make_drag(source, target, **kernel_args)
@@ -309,7 +324,8 @@ class Session:
         from .edits import Edit, edit_from_dict
 
         if isinstance(edit, dict):
-            shape = shape or edit.get("shape")
+            if shape is None:
+                shape = edit.get("shape")
             edit = edit_from_dict(edit)
         if not isinstance(edit, Edit):
             raise ShadeEditError(
@@ -321,10 +337,13 @@ class Session:
 
     def begin_drag(self, source, shape: str | None = None, **kernel_args) -> DragInProgress:
         """Start a drag at the object-space point ``source``; see :class:`DragInProgress`."""
-        if self._in_progress is not None:
-            self._in_progress.cancel()
+        _check_kernel_args(kernel_args, "begin_drag")
+        source = point3(source, "source")
         editable = self.editable(shape)
         kernel_args.setdefault("kernel", editable.edits.default_kernel)
+        Drag(source, source, **kernel_args)  # its kernel, radius and distance checked now
+        if self._in_progress is not None:
+            self._in_progress.cancel()
         self._in_progress = DragInProgress(self, editable.id, source, kernel_args)
         return self._in_progress
 
@@ -335,6 +354,8 @@ class Session:
         of it nearest the end on screen (past the silhouette: the silhouette). Pixels are the
         scene camera's at ``resolution``, or ``sensor``'s.
         """
+        _check_kernel_args(kernel_args, "drag_pixels")
+        start, end = _pixel(start, "start"), _pixel(end, "end")
         a = self.pick(*start, resolution=resolution, sensor=sensor)
         if a is None:
             raise ShadeEditError(f"pixel {tuple(start)} is not on an editable object")
@@ -428,7 +449,27 @@ class Session:
         """The scene's camera at ``resolution``, orbited about ``center`` (world; default:
         the default shape's centre) by ``azimuth`` about its up axis and ``elevation``
         (degrees). ``base`` (4x4) replaces the scene camera's placement before the orbit.
-        With ``alpha``, its film also records coverage (RGBA)."""
+        With ``alpha``, its film also records coverage (RGBA).
+
+        Raises
+        ------
+        ShadeEditError
+            Naming the argument: a ``resolution`` that is not two integers or is over the
+            size limits (:data:`~mi_shadeedit.fileio.MAX_SIDE`, ``MAX_PIXELS``; the scene's
+            own size too), a non-finite angle, a ``center`` that is not 3 numbers, a ``base``
+            that is not a finite 4x4 matrix.
+        """
+        from .cameras import checked_resolution
+
+        if resolution is not None:
+            resolution = checked_resolution(resolution, "resolution")
+        azimuth = number(azimuth, "azimuth")
+        elevation = number(elevation, "elevation")
+        alpha = _flag(alpha, "alpha")
+        if center is not None:
+            center = point3(center, "center")
+        if base is not None:
+            base = _matrix4(base, "base")
         if center is None and (azimuth or elevation):
             center = self.center()
         return self.cameras.camera(resolution, azimuth, elevation, alpha, center, base)
@@ -441,8 +482,9 @@ class Session:
         shape's visible point nearest the pixel on screen instead (None if it shows nowhere).
         The pixel is one of ``sensor`` (default: the scene's camera at ``resolution``).
         """
-        sensor = sensor or self.camera(resolution)
-        candidates = [self.editable(shape)] if shape else list(self.shapes.values())
+        nearest = _flag(nearest, "nearest")
+        sensor = self.camera(resolution) if sensor is None else _sensor(sensor)
+        candidates = list(self.shapes.values()) if shape is None else [self.editable(shape)]
         hit = cast(self.scene, sensor, x, y, [s.shape for s in candidates])
         editable = next((s for s in candidates if s.shape is hit.shape), None)
         if editable is not None:
@@ -476,18 +518,23 @@ class Session:
         silhouette; the light in the scene is unchanged.
         """
         from .rendering import render_passes
-        from .values import MAX_SPP, number
+        from .values import MAX_SPP
 
         back = None if background is None else check_background(background)
-        self.settle()
+        progress = _flag(progress, "progress")
         if sensor is None:
             sensor = self.camera(resolution, alpha=back is not None)
-        elif back is not None and sensor.film().base_channels_count() != 4:
+        else:
+            from .cameras import checked_resolution
+
+            checked_resolution(_sensor(sensor).film().crop_size(), "sensor's film size")
+        if back is not None and sensor.film().base_channels_count() != 4:
             raise ShadeEditError("background needs a sensor with an RGBA film (camera(alpha=True))")
         # The scene's own sample count (cameras made at another size have a default one).
         spp = self.sensor.sampler().sample_count() if spp is None else spp
         spp = number(spp, "spp", lo=1, hi=MAX_SPP, integer=True)
         seed = number(seed, "seed", lo=0, hi=2**32 - 1, integer=True)
+        self.settle()
         if not progress or spp == 1:
             image = np.array(mi.render(self.scene, sensor=sensor, spp=spp, seed=seed,
                                        integrator=self.integrator))
@@ -516,9 +563,13 @@ def _load_message(e: Exception, path: Path) -> str:
 
 def _scene_file(scene) -> Path:
     """A scene path, or the name of a bundled scene (``sphere``, ``spot.xml``)."""
-    path = Path(scene)
+    from .values import file_path
+
+    path = file_path(scene, "scene_path")
     if path.is_file():
         return path
+    if path.is_dir():
+        raise ShadeEditError(f"scene_path {path} is a folder; give a scene file (.xml) in it")
     try:
         from .scenes_path import bundled_scene
 
@@ -534,6 +585,51 @@ def _order(scene: mi.Scene, editable: EditableShape) -> int:
         if s is editable.shape:
             return i
     return len(scene.shapes())
+
+
+def _check_kernel_args(kernel_args: dict, method: str) -> None:
+    """Refuse keyword arguments a drag does not take, naming them (not Python's TypeError)."""
+    unknown = [k for k in kernel_args if k not in KERNEL_ARGS]
+    if unknown:
+        raise ShadeEditError(
+            f"{method}() got unknown keyword argument(s) {', '.join(map(repr, unknown))};"
+            f" a drag takes {', '.join(KERNEL_ARGS)}")
+
+
+def _flag(value, what: str) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ShadeEditError(f"{what} must be True or False, got {show(value)}")
+    return bool(value)
+
+
+def _pixel(value, what: str) -> tuple[float, float]:
+    """A pixel position (x, y): two finite numbers."""
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple | np.ndarray):
+        raise ShadeEditError(f"{what} must be a pixel (x, y), got {show(value)}")
+    if len(value) != 2:
+        raise ShadeEditError(f"{what} must be a pixel (x, y): 2 numbers, got {len(value)}")
+    return tuple(float(number(v, f"{what}[{i}]")) for i, v in enumerate(value))
+
+
+def _matrix4(value, what: str) -> np.ndarray:
+    """A finite 4x4 matrix (16 numbers in rows are taken too)."""
+    try:
+        m = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ShadeEditError(f"{what} must be a 4x4 matrix of numbers, got {show(value)}") \
+            from None
+    if m.shape not in ((4, 4), (16,)):
+        raise ShadeEditError(f"{what} must be a 4x4 matrix, got shape {m.shape}")
+    if not np.isfinite(m).all():
+        raise ShadeEditError(f"{what} must be finite (it holds NaN or Inf)")
+    return m.reshape(4, 4)
+
+
+def _sensor(value) -> mi.Sensor:
+    if not isinstance(value, mi.Sensor):
+        raise ShadeEditError(f"sensor must be a Mitsuba sensor (e.g. session.camera(...)), got"
+                             f" {type(value).__name__}")
+    return value
 
 
 def check_background(value) -> np.ndarray:

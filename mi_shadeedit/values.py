@@ -39,12 +39,14 @@ __all__ = [
     "MAX_JSON_BYTES",
     "MAX_JSON_DEPTH",
     "choice",
+    "file_path",
     "mitsuba_message",
     "number",
     "one_line",
     "parse_number",
     "point3",
     "read_json",
+    "string",
 ]
 
 
@@ -275,6 +277,52 @@ def point3(value, what: str) -> tuple[float, float, float]:
     return (x, y, z)
 
 
+def file_path(value, what: str) -> Path:
+    """A path given by a user: a non-empty ``str`` or ``os.PathLike`` without NUL characters.
+
+    Parameters
+    ----------
+    value
+        The value handed over, e.g. the ``path`` argument of ``save_edits``.
+    what
+        Name of the argument in messages, e.g. ``"path"``.
+
+    Raises
+    ------
+    ShadeEditError
+        If ``value`` is None, a number or anything else that is not a path, empty, or holds a
+        NUL character (which no file name can).
+    """
+    if isinstance(value, bytes):
+        value = os.fsdecode(value)
+    if not isinstance(value, str | os.PathLike):
+        kind = "None" if value is None else type(value).__name__
+        raise ShadeEditError(f"{what} must be a str or os.PathLike, got {kind}"
+                             f"{'' if value is None else ' ' + show(value)}")
+    text = os.fspath(value)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if not text:
+        raise ShadeEditError(f"{what} is empty; give a file path")
+    if "\0" in text:
+        raise ShadeEditError(f"{what} holds a NUL character: {show(text)}")
+    return Path(text)
+
+
+def string(value, what: str, expected: str = "a string") -> str:
+    """A non-empty string, e.g. a shape id.
+
+    Raises
+    ------
+    ShadeEditError
+        If ``value`` is not a ``str`` or is empty (``shape must be a shape id (a string), got
+        3``).
+    """
+    if not isinstance(value, str) or not value:
+        raise ShadeEditError(f"{what} must be {expected}, got {show(value)}")
+    return value
+
+
 def choice(value, what: str, options: Iterable[str]) -> str:
     """One of ``options`` (exact, case-sensitive string match).
 
@@ -399,7 +447,7 @@ def read_json(path: str | os.PathLike, what: str = "edit file") -> object:
         more than 64 MiB, text that is not UTF-8, invalid JSON, nesting deeper than 64 levels,
         ``NaN``/``Infinity``, numbers that overflow a float (``1e999``) and duplicate keys.
     """
-    path = Path(path)
+    path = file_path(path, f"{what} path")
     shown = one_line(str(path))
     data = _read_bytes(path, what)
     try:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from ..errors import ShadeEditError
 from ..fileio import atomic_output
-from ..values import choice, read_json
+from ..values import choice, file_path, one_line, read_json, string
 from .base import Edit, edit_from_dict
 from .evaluate import MODES
 
@@ -44,6 +44,8 @@ class EditFile:
 
     def edits_of(self, shape: str | None = None) -> list[Edit]:
         """The edits of one shape, in order (None: the file must name at most one shape)."""
+        if shape is not None:
+            string(shape, "shape", "a shape id (a string)")
         if shape is None:
             named = self.shapes
             if len(named) > 1:
@@ -95,14 +97,26 @@ class EditFile:
         return cls(mode, entries, version)
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the file atomically (an existing file is replaced only on success)."""
+        """Write the file atomically (an existing file is replaced only on success).
+
+        Raises
+        ------
+        ShadeEditError
+            Naming ``path``, if it is not a path, is a folder, or its folder does not exist.
+        """
         text = json.dumps(self.to_dict(), indent=2) + "\n"
-        with atomic_output(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
+        with atomic_output(path, what="path") as tmp, open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> EditFile:
         """Read and check an edit file (one-line :class:`ShadeEditError` on any problem)."""
+        shown = file_path(path, "path")
+        if shown.is_dir():
+            raise ShadeEditError(f"path {one_line(str(shown))} is a folder; give an edit file"
+                                 " (.json) in it")
+        if not shown.exists() and not shown.is_symlink():
+            raise ShadeEditError(f"path {one_line(str(shown))}: edit file not found")
         data = read_json(path, "edit file")
         try:
             return cls.from_dict(data)

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..errors import ShadeEditError
 from ..geometry import Sphere, Surface, SurfacePoints
+from ..values import choice, show, string
 from .base import Edit, edit_from_dict
 from .evaluate import MODES, lookup
 from .files import EditFile
@@ -31,9 +32,18 @@ class Edits:
     _redo: list[Edit] = field(default_factory=list, repr=False)
 
     def __post_init__(self):
-        if self.mode not in MODES:
-            raise ShadeEditError(f"unknown edit mode {self.mode!r}; use one of {', '.join(MODES)}")
-        self.drags = [g if isinstance(g, Edit) else edit_from_dict(g) for g in self.drags]
+        choice(self.mode, "mode", MODES)
+        if isinstance(self.drags, str | bytes | dict | Edit) or not isinstance(
+                self.drags, list | tuple):
+            raise ShadeEditError("drags must be a list of edits (records or their"
+                                 f" dictionaries), got {show(self.drags)}")
+        out = []
+        for i, g in enumerate(self.drags):
+            try:
+                out.append(g if isinstance(g, Edit) else edit_from_dict(g))
+            except ShadeEditError as e:
+                raise ShadeEditError(f"drags[{i}]: {e}") from None
+        self.drags = out
 
     def __len__(self) -> int:
         return len(self.drags)
@@ -46,11 +56,12 @@ class Edits:
     # ---------------------------------------------------------------- stack
     def push(self, drag: Edit) -> None:
         """Add a drag on top (clears the redo history)."""
-        self.drags.append(drag)
+        self.drags.append(_edit(drag, "drag"))
         self._redo.clear()
 
     def replace_newest(self, drag: Edit) -> None:
         """Replace the newest drag (a drag in progress moving); the redo history stays."""
+        drag = _edit(drag, "drag")
         if not self.drags:
             raise ShadeEditError("there is no drag to replace")
         self.drags[-1] = drag
@@ -81,12 +92,22 @@ class Edits:
 
         Points need not be vertices: each is projected onto the surface first.
         """
-        surface = surface or Sphere()
-        pts = np.asarray(points, dtype=np.float64)
+        surface = Sphere() if surface is None else surface
+        if not isinstance(surface, Surface):
+            raise ShadeEditError(f"surface must be a Surface (Sphere, MeshSurface), got"
+                                 f" {type(surface).__name__}")
+        if isinstance(points, str | bytes):
+            raise ShadeEditError(f"points must be an (N, 3) array of numbers, not a string:"
+                                 f" {show(points)}")
+        try:
+            pts = np.asarray(points, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ShadeEditError(
+                f"points must be an (N, 3) array of numbers, got {show(points)}") from None
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ShadeEditError(f"points must be an (N, 3) array, got shape {pts.shape}")
         if not np.isfinite(pts).all():
-            raise ShadeEditError("points contain NaN or Inf")
+            raise ShadeEditError("points contain NaN or Inf (points must be finite)")
         if len(pts) == 0:
             return np.zeros((0, 3))
         start = surface.project(pts)
@@ -110,21 +131,39 @@ class Edits:
     # ----------------------------------------------------------------- files
     def to_dict(self, shape: str | None = None) -> dict:
         """The stack as an edit file dictionary (version 2; ``shape`` names its shape)."""
-        return EditFile(self.mode, [(shape, g) for g in self.drags]).to_dict()
+        return self._file(shape).to_dict()
 
     def save(self, path, shape: str | None = None) -> None:
         """Write the stack as an edit file, atomically."""
-        EditFile(self.mode, [(shape, g) for g in self.drags]).save(path)
+        self._file(shape).save(path)
+
+    def _file(self, shape: str | None) -> EditFile:
+        if shape is not None:
+            string(shape, "shape", "a shape id (a string)")
+        return EditFile(self.mode, [(shape, g) for g in self.drags])
 
     @classmethod
     def from_file(cls, file: EditFile, shape: str | None = None) -> Edits:
         """The stack of one shape of an edit file (the only one when ``shape`` is None)."""
+        if not isinstance(file, EditFile):
+            raise ShadeEditError(f"file must be an EditFile (EditFile.load(path)), got"
+                                 f" {type(file).__name__}")
         return cls(file.edits_of(shape), file.mode)
 
     @classmethod
     def load(cls, path, shape: str | None = None) -> Edits:
         """The stack of one shape from an edit file (the only one when ``shape`` is None)."""
         return cls.from_file(EditFile.load(path), shape)
+
+
+def _edit(value, what: str) -> Edit:
+    """An edit record, or its file dictionary made one."""
+    if isinstance(value, dict):
+        return edit_from_dict(value)
+    if not isinstance(value, Edit):
+        raise ShadeEditError(f"{what} must be an edit record (Drag, Scale, ...) or its"
+                             f" dictionary, got {type(value).__name__}")
+    return value
 
 
 def load_edits(path, shape: str | None = None) -> Edits:
