@@ -6,15 +6,24 @@
   success; on any exception, Ctrl-C or SIGTERM the temporary file is removed and an existing
   target is left as it was.
 - :func:`check_resolution` bounds image sizes before anything is rendered.
+
+Temporary files are named ``.shadeedit-<host>-<pid>-<random><suffix>``: a writer killed
+outright (``kill -9``, a power cut) cannot remove its own, so every later write into the same
+folder removes those whose writer is gone (:func:`remove_stale_temp_files`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
 import os
+import re
 import signal
+import socket
 import tempfile
 import threading
+import time
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -30,6 +39,14 @@ MAX_SIDE = 16384
 MAX_PIXELS = 2**26
 #: Prefix of the temporary files :func:`atomic_output` creates.
 TEMP_PREFIX = ".shadeedit-"
+#: A temporary file of this tool older than this (seconds) is stale whoever wrote it: a write
+#: takes seconds, and a pid may have been reused by then.
+STALE_SECONDS = 6 * 3600
+#: Suffixes of the temporary files of versions that did not name the writer (no host, no pid).
+_OLD_TEMP_SUFFIXES = (*IMAGE_EXTENSIONS, ".json", ".xml", ".probe")
+_TEMP_NAME = re.compile(
+    re.escape(TEMP_PREFIX) + r"(?:(?P<host>[0-9a-f]{8})-(?P<pid>\d{1,10})-)?"
+    r"[a-z0-9_]{8}(?P<suffix>\.\w+)?")
 
 
 class Terminated(BaseException):
@@ -68,6 +85,75 @@ def check_resolution(width, height) -> tuple[int, int]:
     return w, h
 
 
+# ------------------------------------------------------------ temporary files
+@functools.cache
+def _host_tag() -> str:
+    """8 hex digits naming this machine: a pid means something only on the host it ran on."""
+    return hashlib.sha1(socket.gethostname().encode(errors="replace")).hexdigest()[:8]
+
+
+def temp_prefix() -> str:
+    """The name prefix of this process's temporary files: ``.shadeedit-<host>-<pid>-``."""
+    return f"{TEMP_PREFIX}{_host_tag()}-{os.getpid()}-"
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # another user's process (or not a pid we can ask about): keep its file
+    return True
+
+
+def _is_stale(m: re.Match, age: float) -> bool:
+    if age > STALE_SECONDS:
+        return True
+    if m["pid"] is None:  # an older version's name: only its age tells
+        return False
+    return m["host"] == _host_tag() and not _alive(int(m["pid"]))
+
+
+def remove_stale_temp_files(folder: str | os.PathLike) -> list[str]:
+    """Remove the temporary files of this tool in ``folder`` that no writer will finish.
+
+    A file named by :func:`temp_prefix` is stale when its process (on this host) is gone; any
+    of them, and those of older versions that carry no pid (``.shadeedit-XXXXXXXX.png``),
+    once it is older than :data:`STALE_SECONDS`. Only regular files are removed. Never raises:
+    what cannot be listed or removed is left.
+
+    Returns
+    -------
+    list of str
+        The names removed.
+    """
+    removed = []
+    now = time.time()
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(TEMP_PREFIX):
+            continue
+        m = _TEMP_NAME.fullmatch(entry.name)
+        if m is None or (m["pid"] is None and (m["suffix"] or "") not in _OLD_TEMP_SUFFIXES):
+            continue
+        try:
+            st = entry.stat(follow_symlinks=False)
+            if not entry.is_file(follow_symlinks=False):
+                continue
+            if _is_stale(m, now - st.st_mtime):
+                os.remove(entry.path)
+                removed.append(entry.name)
+        except OSError:
+            continue
+    return removed
+
+
 # ---------------------------------------------------------------- output paths
 def _same_file(a: Path, b: Path) -> bool:
     try:
@@ -86,7 +172,7 @@ def _check_folder(folder: Path, shown: str, what: str = "output") -> None:
         raise ShadeEditError(f"cannot write {what} {shown}: folder {one_line(str(folder))} is"
                              " not writable")
     try:  # os.access does not know read-only file systems, and root passes it everywhere
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX, suffix=".probe")
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=temp_prefix(), suffix=".probe")
     except OSError as e:
         raise ShadeEditError(f"cannot write {what} {shown}: cannot create files in"
                              f" {one_line(str(folder))} ({e.strerror or e})") from None
@@ -201,7 +287,7 @@ def _mkstemp_blocking_signals(folder: str, suffix: str) -> str:
     in_main = threading.current_thread() is threading.main_thread()
     old = signal.pthread_sigmask(signal.SIG_BLOCK, held) if in_main else None
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX, suffix=suffix)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=temp_prefix(), suffix=suffix)
         os.close(fd)
         return tmp
     finally:
@@ -217,7 +303,8 @@ def atomic_output(path: str | os.PathLike, what: str = "output") -> Iterator[str
     the format from it and know only lower case), and the result gets the permissions a plain
     ``open(path, "w")`` would give. A symbolic link at ``path`` is written through. On any
     exception, Ctrl-C or SIGTERM (which raises :class:`Terminated` meanwhile) the temporary
-    file is removed and ``path`` is left as it was.
+    file is removed and ``path`` is left as it was. Stale temporary files of killed writers in
+    the same folder are removed first (:func:`remove_stale_temp_files`).
 
     Raises
     ------
@@ -233,6 +320,7 @@ def atomic_output(path: str | os.PathLike, what: str = "output") -> Iterator[str
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise ShadeEditError(f"{what} folder does not exist: {one_line(folder)}")
+    remove_stale_temp_files(folder)
     suffix = os.path.splitext(path)[1].lower()
     with sigterm_raises():
         tmp = None
