@@ -13,6 +13,7 @@ import os
 import re
 import sys
 import textwrap
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -448,14 +449,46 @@ def _join_signed_values(argv: list[str]) -> list[str]:
     return out
 
 
+# ------------------------------------------------------- Ctrl-C while starting
+def _is_command() -> bool:
+    """Whether this process is the ``shadeedit`` console script (not a test calling main)."""
+    argv = getattr(sys, "argv", None) or [""]
+    return os.path.basename(argv[0]).removesuffix(".exe") == "shadeedit"
+
+
+def _interrupts(handler) -> None:
+    """SIGINT's handler from now on, unless the caller had Ctrl-C ignored (``nohup``, ``&``)."""
+    import signal
+
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the ``shadeedit`` command; returns the exit status.
 
     Argument errors exit through ``SystemExit(2)`` with one line on stderr, as argparse does.
+
+    As the console script, Ctrl-C goes through three stages: while Python starts and the
+    package imports Dr.Jit and Mitsuba, the start-up hook ``_0_shadeedit_interrupt.pth``
+    (see setup.py) writes ``shadeedit: interrupted; nothing was written`` and exits with 130
+    at once (an import cut short by KeyboardInterrupt printed a traceback, or aborted with a
+    ``Fatal Python error``); once the command runs, KeyboardInterrupt, which each command
+    handles (the same line and status, partial files removed); once it is done, nothing, so
+    that the exit finishes and keeps its status.
     """
+    import signal
+
+    command = argv is None and _is_command()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(_join_signed_values(argv))
-    return _run(args)
+    if command:
+        _interrupts(signal.default_int_handler)
+    status = _run(args)
+    if command:
+        _interrupts(signal.SIG_IGN)  # done: what was written stays written
+    return status
 
 
 if __name__ == "__main__":

@@ -7,16 +7,21 @@
   old output unchanged.
 - :func:`mi_shadeedit.rendering.render_passes` sizes passes by time, keeps seeds in uint32 and
   averages passes by their spp.
+- Ctrl-C while the ``shadeedit`` command is still starting (Python's start-up, the imports of
+  Dr.Jit and Mitsuba) is one line and status 130 too (issue 13), not a traceback or a
+  ``Fatal Python error``.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import drjit as dr
 import mitsuba as mi
@@ -199,6 +204,64 @@ def test_signal_inside_a_drjit_custom_operation(tmp_path, capsys, monkeypatch, s
     err = [ln for ln in capsys.readouterr().err.strip().splitlines() if "shadeedit:" in ln]
     assert len(err) == 1 and words in err[0], err
     assert not out.exists()
+
+
+# ------------------------------------------------------------ while starting
+#: When Ctrl-C comes, in seconds after the command started: Python's own start-up, the imports
+#: of Dr.Jit and Mitsuba, loading the scene (the render itself starts after about 0.7 s here).
+STARTUP_DELAYS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
+
+
+def _console_script() -> str:
+    """The installed ``shadeedit`` command beside this interpreter."""
+    found = shutil.which("shadeedit", path=str(Path(sys.executable).parent))
+    if found is None:
+        pytest.skip("the shadeedit console script is not installed (pip install -e .)")
+    return found
+
+
+@pytest.mark.parametrize("delay", STARTUP_DELAYS)
+def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
+    """SIGINT at any moment of the start: status 130, exactly one line, nothing written.
+
+    Before the package runs any code, the start-up hook ``_0_shadeedit_interrupt.pth``
+    (installed by setup.py, editable installs included) handles it; nothing here times how
+    long anything takes, only when the signal is sent.
+    """
+    out = tmp_path / "out.png"
+    proc = subprocess.Popen([_console_script(), "render", "sphere", "--spp", "1024",
+                             "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            cwd=tmp_path)
+    try:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = stderr.decode(errors="replace")
+    assert "Traceback" not in err and "Fatal Python error" not in err, err
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert err.splitlines() == ["shadeedit: interrupted; nothing was written"], err
+    assert stdout == b""
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no output, no temporary file
+
+
+def test_the_start_up_hook_leaves_other_programs_alone():
+    """The hook runs in every Python process of the environment: only the command changes."""
+    code = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60)
+    assert r.stdout.strip() == "True", r.stderr
+
+
+def test_main_in_a_process_keeps_its_sigint_handler(tmp_path, capsys):
+    """cli.main called from Python (as here) is not the command: Ctrl-C stays the caller's."""
+    before = signal.getsignal(signal.SIGINT)
+    assert cli.main(["render", str(ROOT / "scenes" / "sphere.xml"), "--spp", "1",
+                     "--resolution", "8x8", "-o", str(tmp_path / "out.png")]) == 0
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 # -------------------------------------------------------- render_passes itself
