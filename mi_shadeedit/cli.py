@@ -1,4 +1,4 @@
-"""The shadeedit command: render, demo and doctor.
+"""The shadeedit command: render, edit, new (a scene for your own mesh), demo and doctor.
 
 Every user error is one line on stderr and exit status 2; no output file is written unless the
 whole render succeeded (it is written to a temporary file and renamed). Ctrl-C exits with
@@ -362,12 +362,56 @@ def _add_edit(sub) -> None:
     e.set_defaults(func=cmd_edit)
 
 
+def cmd_new(args) -> None:
+    import shlex
+
+    from .newscene import write_scene
+
+    count = write_scene(args.mesh, args.output, resolution=args.resolution, spp=args.spp,
+                        up=args.up, force=args.force, variant=args.variant)
+    shown = one_line(str(args.output))
+    print(f"wrote {shown}: {one_line(Path(args.mesh).name)} ({count} vertices) with the"
+          f" shadeedit material, a framed camera and a light; next:"
+          f" shadeedit render {shlex.quote(shown)} -o out.png")
+
+
+_NEW_HELP = """Write a Mitsuba scene for your own mesh (PLY or OBJ): the shadeedit material on it, a
+perspective camera framed on its bounds in a three-quarter view, a directional light from the
+camera's upper left and a little ambient light. Every setting is a <default> that -D
+overrides when rendering (azimuth, elevation, distance, fov, light, kd, ks, n, ...). The mesh
+is named relative to the scene's folder, so keep them together."""
+
+
+def _add_new(sub) -> None:
+    n = sub.add_parser("new", help="write a scene for your own mesh (PLY or OBJ)",
+                       description=textwrap.fill(" ".join(_NEW_HELP.split()), 88),
+                       epilog="example:\n  shadeedit new bunny.obj -o bunny.xml --up y\n"
+                              "  shadeedit render bunny.xml -o bunny.png",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    n.add_argument("mesh", help="the mesh file: .ply or .obj")
+    n.add_argument("-o", "--output", default="scene.xml",
+                   help="the scene file to write (.xml; default: scene.xml in the current"
+                        " folder)")
+    n.add_argument("--resolution", type=_resolution, default=(512, 512), metavar="WxH",
+                   help="the scene's image size (default: 512x512)")
+    n.add_argument("--spp", type=_spp, default=16,
+                   help="the scene's samples per pixel (default: 16)")
+    n.add_argument("--up", choices=("z", "y"), default="z",
+                   help="the mesh file's up axis (default: z, as in the bundled scenes; many"
+                        " OBJ files are y-up)")
+    n.add_argument("--force", action="store_true", help="overwrite the scene file if it"
+                                                        " exists")
+    n.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb)")
+    n.set_defaults(func=cmd_new)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``shadeedit`` argument parser (one-line errors, exit status 2)."""
     p = _Parser(prog="shadeedit", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_render(sub)
     _add_edit(sub)
+    _add_new(sub)
 
     d = sub.add_parser("demo", help="render the paper's Fig. 4 (unedited, edited, two views)"
                                     " to demo.png", description="Render the paper's Fig. 4"
