@@ -226,7 +226,10 @@ def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
 
     Before the package runs any code, the start-up hook ``_0_shadeedit_interrupt.pth``
     (installed by setup.py, editable installs included) handles it; nothing here times how
-    long anything takes, only when the signal is sent.
+    long anything takes, only when the signal is sent. (A signal before the interpreter has
+    installed any handler, its first 15 ms or so of CPU time, kills it by the default action:
+    nothing written, no message, status 130 in a shell. On a machine whose cores are all busy
+    that can be 50 ms of wall time, and the first case fails that way.)
     """
     out = tmp_path / "out.png"
     proc = subprocess.Popen([_console_script(), "render", "sphere", "--spp", "1024",
