@@ -33,8 +33,7 @@ class Edits:
 
     def __post_init__(self):
         choice(self.mode, "mode", MODES)
-        if isinstance(self.drags, str | bytes | dict | Edit) or not isinstance(
-                self.drags, list | tuple):
+        if not isinstance(self.drags, list | tuple):
             raise ShadeEditError("drags must be a list of edits (records or their"
                                  f" dictionaries), got {show(self.drags)}")
         out = []
