@@ -1,23 +1,24 @@
-"""Editor in a real browser: pointer move -> new pixels in the page (JupyterLab, Chromium).
+"""The editor in a real browser: pointer move -> new pixels on the page (headless Chromium).
 
 The kernel-side benchmark (``bench_editor``) times a move and its frame inside Python; what a
-user waits for also includes the browser's input pipeline, the websocket to the kernel and back,
-the frame pacing of jupyter_rfb and the page decoding and painting the image. This module
-drives the real thing: a JupyterLab server on localhost, headless Chromium (Playwright), the
-editor widget in a notebook, and a mouse drag paced like a user's hand (60 moves a second).
+user waits for also includes the browser's input pipeline, the socket to Python and back, the
+frame pacing and the page painting the frame. This module drives the real thing, in both
+front ends: the standalone app (``shadeedit edit``) and the widget in JupyterLab, with
+headless Chromium (Playwright) and a mouse drag paced like a user's hand (60 moves a second,
+starting on the highlight as the button goes down).
 
 How latency is measured, on the page's own clock (``performance.now()``):
 
-- the page records every ``pointermove`` on the widget's image: its ``timeStamp`` (when the
-  input reached the page) and its position;
-- the kernel records, for every frame it sends, the position of the newest pointer event the
-  frame shows (a wrapper around ``handle_event`` / ``get_frame`` / ``send`` installed in the
-  notebook: this works for any version of the editor, so that before and after compare alike);
-- the page records, for every frame it shows, the animation frame after the image's ``load``
-  (the frame in which the new image is painted) and which frame it was.
+- the page records every ``pointermove`` and ``pointerdown`` on the editor's canvas: its
+  ``timeStamp`` (when the input reached the page) and its position;
+- every frame Python sends says which event it shows (its header's ``xy`` and ``t``: the
+  newest pointer event applied before it was drawn) and how long Python took to draw it;
+- the page records, for every frame it puts on the canvas, the animation frame after it (the
+  frame in which it is painted).
 
-The latency of a move is the time from its ``timeStamp`` to the first shown frame that shows it
-or a later move. Every move counts, also those coalesced into a later frame.
+The latency of a move is the time from its ``timeStamp`` to the first painted frame that shows
+it or a later move. Every move counts, also those coalesced into a later frame, and every move
+of the drag, its start included. The first frame of a drag is timed from the pointer-down.
 
 The same harness drives ``tests/test_browser.py``. Needs Chromium (``apt-get install chromium``,
 or ``MI_SHADEEDIT_CHROMIUM``), JupyterLab and Playwright (the test extra).
@@ -29,7 +30,9 @@ import contextlib
 import json
 import math
 import os
+import re
 import shutil
+import signal
 import socket
 import statistics
 import subprocess
@@ -47,87 +50,40 @@ CHROMIUM_FLAGS = [  # the closed network refuses Chromium's background connectio
     "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]
-#: Target of issue 7: a move shows up within two frames of a 60 Hz screen (>= 30 fps).
+#: Targets of issue 13: a move shows up within two frames of a 60 Hz screen (>= 30 fps).
 TARGET_MS = 33.0
+TARGET_P90_MS = 50.0
+TARGET_FIRST_MS = 50.0
+TARGET_SESSION_FIRST_MS = 200.0
 #: Pointer moves per second while dragging (a user's hand on a 60 Hz screen).
 MOVE_HZ = 60.0
+#: The editor's canvas on the page (both front ends).
+CANVAS = "canvas.se-frame"
 
 #: Installed in the page before anything else runs (Playwright's add_init_script).
 PAGE_LOG_JS = r"""
 (() => {
-  const log = window.__shadeeditLog = {
-    moves: [], srcs: [], shown: [], errors: [], timeOrigin: performance.timeOrigin }
-  const isView = (el) => el && el.classList && el.classList.contains('renderview-view')
+  const log = window.__shadeeditLog = { moves: [], downs: [], shown: [], errors: [] }
+  const isView = (el) => el && el.classList && el.classList.contains('se-frame')
   window.addEventListener('pointermove', (ev) => {
     if (isView(ev.target)) {
       log.moves.push([ev.timeStamp, performance.now(), ev.offsetX, ev.offsetY, ev.buttons])
     }
   }, true)
-  // A frame is shown when the view's image loads a new source, or (the editor's direct
-  // link) when the editor puts one on its canvas over the image ('shadeedit-frame').
-  const shown = (img, src, w, h) => {
-    const t = performance.now()
-    const d = img.dataset
-    const frame = d.shadeeditFrame
-    requestAnimationFrame(() => log.shown.push(
-      [t, performance.now(), src, frame === undefined ? null : Number(frame), w, h,
-       { arrived: Number(d.shadeeditArrived), swapped: Number(d.shadeeditSwapped),
-         moveTime: Number(d.shadeeditMoveTime) * 1e3 }]))
-  }
-  document.addEventListener('load', (ev) => {
-    const img = ev.target
-    if (!isView(img) || !(img.naturalWidth > 1)) { return }
-    shown(img, img.currentSrc || img.src, img.naturalWidth, img.naturalHeight)
+  window.addEventListener('pointerdown', (ev) => {
+    if (isView(ev.target)) { log.downs.push([ev.timeStamp, ev.offsetX, ev.offsetY]) }
   }, true)
+  // A frame is on the canvas ('shadeedit-frame'); it is painted in the next animation frame.
   document.addEventListener('shadeedit-frame', (ev) => {
-    const img = ev.target
-    const canvas = img.parentElement && img.parentElement.querySelector('canvas.shadeedit-frame')
-    if (!isView(img) || !canvas) { return }
-    shown(img, 'canvas', canvas.width, canvas.height)
+    const h = ev.detail
+    const t = performance.now()
+    requestAnimationFrame(() => log.shown.push({
+      put: t, painted: performance.now(), index: h.index, xy: h.xy, spp: h.spp,
+      size: [h.frame_width, h.frame_height], format: h.format, arrived: h.arrived,
+      draw_ms: h.draw_ms }))
   }, true)
-  new MutationObserver((mutations) => {
-    for (const m of mutations) {
-      const src = m.target.getAttribute('src') || ''
-      if (isView(m.target) && src.startsWith('blob:')) { log.srcs.push([performance.now(), src]) }
-    }
-  }).observe(document, { subtree: true, attributes: true, attributeFilter: ['src'] })
   window.addEventListener('error', (ev) => log.errors.push(String(ev.message)))
 })()
-"""
-
-#: Appended to the notebook cell that makes ``editor``: the kernel's log of the frames it sends.
-KERNEL_LOG_PY = r"""
-import time as _time
-_bench = {"xy": None, "frame_xy": None, "frames": [], "ms": None, "recv": None}
-def _bench_wrap(editor, bench=_bench):
-    handle, get_frame, send = editor.handle_event, editor.get_frame, editor.send
-    def handle_event(event):
-        if event.get("event_type", event.get("type")) in ("pointer_down", "pointer_move",
-                                                           "pointer_up"):
-            bench["xy"] = (event["x"], event["y"])
-            bench["recv"] = (_time.time(), event.get("timestamp"))
-        return handle(event)
-    def frame():
-        bench["frame_xy"], bench["frame_recv"] = bench["xy"], bench["recv"]
-        t0 = _time.perf_counter()
-        bench["start"] = _time.time()
-        c0 = _time.process_time()
-        array = get_frame()
-        bench["ms"] = (_time.perf_counter() - t0) * 1e3
-        bench["cpu_ms"] = (_time.process_time() - c0) * 1e3
-        return array
-    def send_frame(content, buffers=None):
-        if isinstance(content, dict) and content.get("type") == "framebufferdata":
-            bench["frames"].append({"index": content["index"], "xy": bench["frame_xy"],
-                                    "mimetype": content["mimetype"], "get_frame_ms": bench["ms"],
-                                    "get_frame_cpu_ms": bench.get("cpu_ms"),
-                                    "sent": _time.time(), "start": bench.get("start"),
-                                    "recv": bench.get("frame_recv"),
-                                    "spp": getattr(editor, "frame_spp", None)})
-            bench["ms"] = None
-        return send(content, buffers)
-    editor.handle_event, editor.get_frame, editor.send = handle_event, frame, send_frame
-_bench_wrap(editor)
 """
 
 
@@ -193,24 +149,14 @@ def write_notebook(path: Path, cells: list[str]) -> None:
     }))
 
 
-def editor_cells(scene: Path, size: int, log_out: Path, prelude: str = "",
-                 factory: str = "se.Editor", **editor_kw) -> list[str]:
-    """Cell 0 makes and shows ``editor`` (with the kernel's frame log); cell 1 writes the log.
-
-    ``prelude`` runs first; ``factory`` is the expression of the editor's class (another
-    version of it, to compare)."""
+def editor_cells(scene: Path, size: int, prelude: str = "", factory: str = "se.Editor",
+                 **editor_kw) -> list[str]:
+    """Cell 0 makes and shows ``editor``; ``prelude`` runs first; ``factory`` is the
+    expression of the editor's class."""
     args = "".join(f", {k}={v!r}" for k, v in editor_kw.items())
-    return [
-        f"import mi_shadeedit as se\n{prelude}\n"
-        f"editor = {factory}({str(scene)!r}, size=({size}, {size}){args})\n"
-        f"{KERNEL_LOG_PY}\n"
-        f"editor",
-        f"import json as _json\n"
-        f"with open({str(log_out)!r} + '.part', 'w') as _f:\n"
-        f"    _json.dump(_bench['frames'], _f)\n"
-        f"import os as _os\n"
-        f"_os.replace({str(log_out)!r} + '.part', {str(log_out)!r})",
-    ]
+    return [f"import mi_shadeedit as se\n{prelude}\n"
+            f"editor = {factory}({str(scene)!r}, size=({size}, {size}){args})\n"
+            f"editor"]
 
 
 def run_cell(page, index: int) -> None:
@@ -220,18 +166,72 @@ def run_cell(page, index: int) -> None:
 
 
 def open_notebook(page, url: str, name: str, timeout_ms: int = 120_000):
-    """Open notebook ``name``, wait for the kernel, run cell 0 and return the widget's image
-    element once it shows a frame."""
+    """Open notebook ``name``, wait for the kernel, run cell 0 and return the editor's canvas
+    once it shows a frame."""
     # reset: a fresh workspace, so no notebook of an earlier run is restored beside it.
     page.goto(f"{url}/lab/tree/{name}?token={TOKEN}&reset")
     page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=timeout_ms)
     # The kernel is up when the status bar says so (JupyterLab 4: "... | Idle").
     page.wait_for_function("document.body.innerText.includes('| Idle')", timeout=timeout_ms)
     run_cell(page, 0)
-    view = page.wait_for_selector("img.renderview-view", timeout=timeout_ms)
+    return _first_frame(page, timeout_ms)
+
+
+def _first_frame(page, timeout_ms: int):
+    view = page.wait_for_selector(CANVAS, timeout=timeout_ms)
     page.wait_for_function("window.__shadeeditLog.shown.length > 0", timeout=timeout_ms)
     view.scroll_into_view_if_needed()
     return view
+
+
+@contextlib.contextmanager
+def editor_app(scene: Path, size: int, workdir: Path, spp: int = 16,
+               timeout: float = 120.0) -> Iterator[str]:
+    """``shadeedit edit SCENE`` in a process of its own (in ``workdir``); yields the page's
+    address. Stopped with Ctrl-C (SIGINT) as a user would."""
+    log_path = Path(workdir) / "app.log"
+    with open(log_path, "w") as log:
+        app = subprocess.Popen(
+            [sys.executable, "-m", "mi_shadeedit.cli", "edit", str(scene), "--no-browser",
+             "--size", f"{size}x{size}", "--spp", str(spp)],
+            cwd=workdir, stdout=subprocess.PIPE, stderr=log, text=True)
+        try:
+            deadline = time.monotonic() + timeout
+            url = None
+            while url is None:
+                line = app.stdout.readline()
+                match = re.search(r"(http://127\.0\.0\.1:\d+/\?token=[0-9a-f]+)", line)
+                if match:
+                    url = match.group(1)
+                elif not line or time.monotonic() > deadline:
+                    raise RuntimeError(f"shadeedit edit did not start:\n{log_path.read_text()}")
+            yield url
+        finally:
+            app.send_signal(signal.SIGINT)
+            try:
+                app.wait(30)
+            except subprocess.TimeoutExpired:
+                app.kill()
+
+
+def open_app(page, url: str, timeout_ms: int = 120_000):
+    """Open the app's page; returns its canvas once it shows a frame."""
+    page.goto(url)
+    return _first_frame(page, timeout_ms)
+
+
+@contextlib.contextmanager
+def busy_core(enabled: bool = True) -> Iterator[None]:
+    """Another process keeping one core busy meanwhile (a build, a second notebook)."""
+    if not enabled:
+        yield
+        return
+    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield
+    finally:
+        spin.kill()
+        spin.wait()
 
 
 def wait_for_file(path: Path, timeout: float = 60.0) -> None:
@@ -269,77 +269,74 @@ def page_log(page) -> dict:
     return page.evaluate("window.__shadeeditLog")
 
 
-def analyse(log: dict, frames: list[dict], t0: float, t1: float) -> dict:
-    """Latency of every pointer move with the left button down in page time [t0, t1].
+def analyse(log: dict, t_down: float, t1: float) -> dict:
+    """Latency of every pointer move of one drag: its button went down at page time
+    ``t_down`` (the pointerdown's timeStamp), its last move was at ``t1``.
 
-    ``log`` is the page's log, ``frames`` the kernel's (see the module notes). Returns the
-    per-move latencies (ms), the per-frame latencies (newest move a frame shows -> painted),
-    the frames the page showed in the window, and per frame the hops of its latency
-    (:data:`HOPS`; the kernel's clock is put on the page's with ``performance.timeOrigin``,
-    both are this machine's): the move's input -> the page's handler (jupyter_rfb's event
-    timestamp) -> the kernel's handle_event -> get_frame starts -> ends -> the frame is sent
-    (encoded) -> it reaches the page -> decoded, in the view -> painted.
+    Returns the per-move latencies (ms: move -> the first painted frame showing it or a later
+    move), the first frame's time after the pointer-down, the frames painted meanwhile, and
+    per frame its hops (input -> arrives on the page, of which drawing in Python; arrives ->
+    painted).
     """
-    moves = [m for m in log["moves"] if t0 <= m[0] <= t1 and m[4] & 1]
-    blob_index = {src: i + 1 for i, (_, src) in enumerate(log["srcs"])}
-    kernel = {f["index"]: f for f in frames}
+    moves = [m for m in log["moves"] if t_down <= m[0] <= t1 and m[4] & 1]
 
     def move_of(xy) -> int:
         """Index (into ``moves``) of the newest move at position ``xy``; -1 if none."""
-        if xy is None:
+        if not xy:
             return -1
         for j in range(len(moves) - 1, -1, -1):
             if abs(moves[j][2] - xy[0]) < 1e-3 and abs(moves[j][3] - xy[1]) < 1e-3:
                 return j
         return -1
 
-    origin = log.get("timeOrigin", 0.0)
-
-    def page_ms(epoch_s):  # the kernel's clock (time.time()) on the page's
-        return None if epoch_s is None else epoch_s * 1e3 - origin
-
-    shown, hops = [], []
-    for t_load, t_paint, src, frame, w, h, *extra in log["shown"]:
-        index = frame if frame is not None else blob_index.get(src)
-        f = kernel.get(index)
-        if f is None or t_paint < t0:
+    shown = []
+    for s in log["shown"]:
+        if s["painted"] < t_down:
             continue
-        move = move_of(f["xy"])
-        shown.append({"t_load": t_load, "t_paint": t_paint, "index": index,
-                      "move": move, "size": (w, h), "mimetype": f["mimetype"],
-                      "spp": f.get("spp"), "get_frame_ms": f.get("get_frame_ms")})
-        page = extra[0] if extra else {}
-        recv = f.get("recv")
-        if (move >= 0 and recv and recv[1] is not None and f.get("start")
-                and f.get("get_frame_ms") is not None and t_paint <= t1):
-            t = [moves[move][0], recv[1] * 1e3, page_ms(recv[0]), page_ms(f["start"]),
-                 page_ms(f["start"]) + f["get_frame_ms"], page_ms(f["sent"]),
-                 page.get("arrived"), page.get("swapped"), t_paint]
-            if all(isinstance(v, (int, float)) and math.isfinite(v) for v in t):
-                hops.append([b - a for a, b in zip(t, t[1:], strict=False)])
+        shown.append({**s, "move": move_of(s.get("xy"))})
+    during = [s for s in shown if s["move"] >= 0 and s["painted"] <= t1 + 1e-9]
     per_move, unanswered = [], 0
     for i, m in enumerate(moves):
-        t = [s["t_paint"] for s in shown if s["move"] >= i and s["t_paint"] >= m[0]]
+        t = [s["painted"] for s in shown if s["move"] >= i and s["painted"] >= m[0]]
         if t:
             per_move.append(min(t) - m[0])
         else:
             unanswered += 1
-    during = [s for s in shown if s["t_paint"] <= t1 + 1e-9 and s["move"] >= 0]
-    per_frame = [s["t_paint"] - moves[s["move"]][0] for s in during]
-    dispatch = [m[1] - m[0] for m in moves]
+    first = [s["painted"] for s in shown if s["move"] >= 0]
+    hops = [[s["arrived"] - moves[s["move"]][0], s["draw_ms"], s["painted"] - s["arrived"]]
+            for s in during if isinstance(s.get("arrived"), (int, float))
+            and isinstance(s.get("draw_ms"), (int, float))]
     return {
         "moves": len(moves),
         "unanswered": unanswered,
         "per_move_ms": per_move,
-        "per_frame_ms": per_frame,
+        "per_frame_ms": [s["painted"] - moves[s["move"]][0] for s in during],
+        "first_frame_ms": [min(first) - t_down] if first else [],
         "frames_during_drag": len({s["index"] for s in during}),
         "distinct_positions_shown": len({s["move"] for s in during}),
         "frame_sizes": sorted({tuple(s["size"]) for s in during}),
-        "drag_seconds": (t1 - t0) / 1e3,
-        "get_frame_ms": [s["get_frame_ms"] for s in during if s["get_frame_ms"] is not None],
-        "dispatch_ms": dispatch,
+        "formats": sorted({s["format"] for s in during}),
+        "drag_seconds": (t1 - t_down) / 1e3,
         "hops_ms": hops,
     }
+
+
+def drag(page, box, grab, drop, steps: int, loops: float = 0.0, radius: float = 0.0,
+         rest: float = 0.0) -> tuple[float, float]:
+    """One drag as a hand makes it: the button goes down on ``grab`` and the pointer moves
+    at once, ``steps`` moves at :data:`MOVE_HZ` to ``drop`` (``rest`` s held there before
+    the release). Returns the page times (pointer-down, last move)."""
+    page.mouse.move(box["x"] + grab[0], box["y"] + grab[1])
+    n_downs = page.evaluate("window.__shadeeditLog.downs.length")
+    page.mouse.down()
+    path = drag_path(grab, drop, steps, loops=loops, radius=radius)
+    time.sleep(1 / MOVE_HZ)
+    paced_moves(page, [(box["x"] + x, box["y"] + y) for x, y in path])
+    t1 = page.evaluate("performance.now()")
+    time.sleep(rest)
+    page.mouse.up()
+    t_down = page.evaluate(f"window.__shadeeditLog.downs[{n_downs}][0]")
+    return t_down, t1
 
 
 def launch(playwright):
@@ -350,19 +347,26 @@ def launch(playwright):
     return playwright.chromium.launch(executable_path=path, headless=True, args=CHROMIUM_FLAGS)
 
 
-def measure(scene: Path, size: int = 384, drags: int = 3, steps: int = 90,
+def measure(front: str, scene: Path, size: int = 384, drags: int = 4, steps: int = 60,
             editor_kw: dict | None = None, workdir: Path | None = None, prelude: str = "",
-            factory: str = "se.Editor") -> dict:
-    """Open the editor in JupyterLab + Chromium and make ``drags`` drags of ``steps`` moves
-    each at :data:`MOVE_HZ`; returns :func:`analyse`'s figures over all of them."""
+            busy: bool = False) -> dict:
+    """Open the editor (``front``: "app" or "lab") in Chromium and make ``drags`` drags of
+    ``steps`` moves each at :data:`MOVE_HZ`; the first is the session's first.
+
+    Returns :func:`analyse`'s figures over drags 2.. (each with its start), and those of the
+    session's first drag apart (``session_first``).
+    """
     from playwright.sync_api import sync_playwright
 
     with contextlib.ExitStack() as stack:
         root = Path(workdir or stack.enter_context(tempfile.TemporaryDirectory()))
-        log_out = root / "frames.json"
-        write_notebook(root / "bench.ipynb", editor_cells(
-            scene, size, log_out, prelude=prelude, factory=factory, **(editor_kw or {})))
-        url = stack.enter_context(jupyter_lab(root))
+        if front == "app":
+            url = stack.enter_context(editor_app(scene, size, root,
+                                                 **(editor_kw or {})))
+        else:
+            write_notebook(root / "bench.ipynb", editor_cells(
+                scene, size, prelude=prelude, **(editor_kw or {})))
+            url = stack.enter_context(jupyter_lab(root))
         p = stack.enter_context(sync_playwright())
         browser = launch(p)
         stack.callback(browser.close)
@@ -370,41 +374,39 @@ def measure(scene: Path, size: int = 384, drags: int = 3, steps: int = 90,
         page.add_init_script(PAGE_LOG_JS)
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
-        view = open_notebook(page, url, "bench.ipynb")
-        time.sleep(2.0)  # the first frames, compilation, the lossless frame
+        view = open_app(page, url) if front == "app" else open_notebook(page, url,
+                                                                         "bench.ipynb")
+        time.sleep(2.0)  # the first frames, the finished frame
         view.scroll_into_view_if_needed()
         box = view.bounding_box()
         if box["y"] < 0 or box["y"] + box["height"] > page.viewport_size["height"]:
-            raise RuntimeError(f"the widget is not inside the page's viewport: {box}")
+            raise RuntimeError(f"the editor is not inside the page's viewport: {box}")
         windows = []
-        for _ in range(drags):
-            grab = (0.36 * size, 0.36 * size)  # on the highlight of scenes/sphere.xml
-            drop = (0.52 * size, 0.47 * size)
-            path = drag_path(grab, drop, steps, loops=1.0, radius=0.06 * size)
-            page.mouse.move(box["x"] + grab[0], box["y"] + grab[1])
-            page.mouse.down()
-            time.sleep(0.3)
-            t0 = page.evaluate("performance.now()")
-            paced_moves(page, [(box["x"] + x, box["y"] + y) for x, y in path])
-            t1 = page.evaluate("performance.now()")
-            time.sleep(0.3)
-            page.mouse.up()
-            time.sleep(1.0)
-            windows.append((t0, t1))
-            page.keyboard.press("Control+z")  # every drag starts from the same scene
-            time.sleep(0.5)
-        run_cell(page, 1)
-        wait_for_file(log_out)
+        with busy_core(busy):
+            for _ in range(drags):
+                grab = (0.36 * size, 0.36 * size)  # on the highlight of scenes/sphere.xml
+                drop = (0.52 * size, 0.47 * size)
+                windows.append(drag(page, box, grab, drop, steps, loops=1.0,
+                                    radius=0.06 * size, rest=0.3))
+                time.sleep(1.0)
+                page.keyboard.press("Control+z")  # every drag starts from the same scene
+                time.sleep(0.7)
         log = page_log(page)
-        frames = json.loads(log_out.read_text())
-    parts = [analyse(log, frames, t0, t1) for t0, t1 in windows]
+    parts = [analyse(log, t0, t1) for t0, t1 in windows]
+    out = _merge(parts[1:])
+    out["session_first"] = parts[0]
+    out["page_errors"] = errors + log["errors"]
+    return out
+
+
+def _merge(parts: list[dict]) -> dict:
     out = {k: sum((p[k] for p in parts), []) for k in
-           ("per_move_ms", "per_frame_ms", "get_frame_ms", "dispatch_ms", "hops_ms")}
+           ("per_move_ms", "per_frame_ms", "first_frame_ms", "hops_ms")}
     out.update({k: sum(p[k] for p in parts) for k in
                 ("moves", "unanswered", "frames_during_drag", "distinct_positions_shown",
                  "drag_seconds")})
     out["frame_sizes"] = sorted({s for p in parts for s in p["frame_sizes"]})
-    out["page_errors"] = errors + log["errors"]
+    out["formats"] = sorted({s for p in parts for s in p["formats"]})
     return out
 
 
@@ -412,29 +414,47 @@ def _median(xs) -> float:
     return statistics.median(xs) if xs else float("nan")
 
 
+def _p90(xs) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(math.ceil(0.9 * len(xs))) - 1)] if xs else float("nan")
+
+
 #: The hops of a frame's latency (see :func:`analyse`).
-HOPS = ("input -> page handler", "page -> kernel", "kernel queue", "get_frame",
-        "encode", "kernel -> page", "decode", "swap -> painted")
+HOPS = ("input -> frame on the page", "of which Python draws", "arrived -> painted")
 
 
 def breakdown(m: dict) -> dict:
-    """Median of each hop of the frames shown while dragging (ms)."""
+    """Median of each hop of the frames painted while dragging (ms)."""
     rows = m.get("hops_ms") or []
     return {h: _median([r[i] for r in rows]) for i, h in enumerate(HOPS)} if rows else {}
 
 
+def figures(m: dict) -> dict:
+    """The issue's figures of a measurement (ms, fps)."""
+    first = m["session_first"]
+    return {"median_ms": _median(m["per_move_ms"]), "p90_ms": _p90(m["per_move_ms"]),
+            "fps": m["frames_during_drag"] / max(m["drag_seconds"], 1e-9),
+            "first_frame_ms": _median(m["first_frame_ms"]),
+            "session_first_frame_ms": _median(first["first_frame_ms"]),
+            "session_first_median_ms": _median(first["per_move_ms"])}
+
+
 def summary(m: dict) -> str:
+    f = figures(m) if "session_first" in m else None
     fps = m["frames_during_drag"] / max(m["drag_seconds"], 1e-9)
-    return (f"per move {_median(m['per_move_ms']):.1f} ms, per frame "
-            f"{_median(m['per_frame_ms']):.1f} ms, {m['frames_during_drag']} frames in "
-            f"{m['drag_seconds']:.2f} s ({fps:.1f} fps), "
-            f"{m['moves']} moves ({m['unanswered']} unanswered), get_frame "
-            f"{_median(m['get_frame_ms']):.1f} ms, sizes {m['frame_sizes']}")
+    text = (f"per move median {_median(m['per_move_ms']):.1f} ms, p90 "
+            f"{_p90(m['per_move_ms']):.1f} ms, {m['frames_during_drag']} frames in "
+            f"{m['drag_seconds']:.2f} s ({fps:.1f} fps), first frame "
+            f"{_median(m['first_frame_ms']):.0f} ms after the pointer-down, {m['moves']} moves "
+            f"({m['unanswered']} unanswered), sizes {m['frame_sizes']}")
+    if f:
+        text += f"; the session's first drag: first frame {f['session_first_frame_ms']:.0f} ms"
+    return text
 
 
 @benchmark(NAME, order=36)
 def run(cfg: Config) -> Iterator[Row]:
-    """pointer move -> new pixels in the page (JupyterLab + Chromium); baseline: the kernel."""
+    """pointer move -> pixels on the page (the app and JupyterLab, Chromium)."""
     if cfg.smoke:  # a browser and a server take ~15 s; tests/test_browser.py runs the harness
         print("  skipped in a smoke run (tests/test_browser.py runs the same harness)")
         return
@@ -449,56 +469,61 @@ def run(cfg: Config) -> Iterator[Row]:
     from .bench_editor import kernel_step
     from .scenes import SPHERE_XML
 
-    size, drags, steps = 384, max(2, min(cfg.repeats, 5)), 90
-    load = os.getloadavg()[0]
-    m = measure(SPHERE_XML, size=size, drags=drags, steps=steps)
-    # The same over jupyter_rfb's comm alone (what a page gets that cannot reach the kernel's
-    # direct link: a remote server), for the record beside it.
-    comm = measure(SPHERE_XML, size=size, drags=drags, steps=steps,
-                   prelude="import os; os.environ['MI_SHADEEDIT_LINK'] = '0'")
+    size, drags, steps = 384, max(3, min(cfg.repeats, 6)), 60
     kernel = kernel_step(size, cfg.repeats)["steps"]  # the kernel-side row, this same run
-    t, t_kernel = _median(m["per_move_ms"]), _median(kernel)
-    fps = m["frames_during_drag"] / max(m["drag_seconds"], 1e-9)
-    w, h = m["frame_sizes"][0] if m["frame_sizes"] else (0, 0)
-    yield Row(
-        NAME,
-        f"pointer move -> pixels in the page, {size}x{size} widget ({w}x{h} frames, 1 spp)",
-        "ms",
-        t,
-        m["per_move_ms"],
-        baseline="kernel side (editor row: move + frame + JPEG)",
-        baseline_value=t_kernel,
-        baseline_runs=kernel,
-        ratio=t / t_kernel,
-        ratio_label="x the kernel side",
-        target=f"<= {TARGET_MS:.0f} ms median (>= 30 fps)",
-        met=t <= TARGET_MS,
-        info={
-            "measured": "JupyterLab + headless Chromium on this machine; "
-                        f"{drags} drags of {steps} moves at {MOVE_HZ:.0f} Hz (Playwright); "
-                        "each move: its pointermove timeStamp -> the animation frame after "
-                        "the load of the first frame showing it or a later move",
-            "per_frame_median_ms": _median(m["per_frame_ms"]),
-            "frames_per_second": fps,
-            "frames_during_drag": m["frames_during_drag"],
-            "moves": m["moves"],
-            "unanswered_moves": m["unanswered"],
-            "breakdown_median_ms": breakdown(m),
-            "get_frame_median_ms": _median(m["get_frame_ms"]),
-            "load_average_1min_before": load,
-            "page_errors": m["page_errors"],
-            "comm_only": {"per_move_median_ms": _median(comm["per_move_ms"]),
-                          "per_frame_median_ms": _median(comm["per_frame_ms"]),
-                          "frames_per_second": comm["frames_during_drag"]
-                          / max(comm["drag_seconds"], 1e-9),
-                          "breakdown_median_ms": breakdown(comm)},
-        },
-    )
+    t_kernel = _median(kernel)
+    cases = [("app", "standalone app", False, ""), ("app", "standalone app", True, ""),
+             ("lab", "JupyterLab, direct link", False, ""),
+             ("lab", "JupyterLab, direct link", True, ""),
+             ("lab", "JupyterLab, comm only (a remote kernel)", False,
+              "import os; os.environ['MI_SHADEEDIT_LINK'] = '0'")]
+    for front, label, busy, prelude in cases:
+        load = os.getloadavg()[0]
+        m = measure(front, SPHERE_XML, size=size, drags=drags, steps=steps, prelude=prelude,
+                    busy=busy)
+        f = figures(m)
+        w, h = m["frame_sizes"][0] if m["frame_sizes"] else (0, 0)
+        met = (f["median_ms"] <= TARGET_MS and f["p90_ms"] <= TARGET_P90_MS
+               and f["fps"] >= 30 and f["first_frame_ms"] <= TARGET_FIRST_MS
+               and f["session_first_frame_ms"] <= TARGET_SESSION_FIRST_MS)
+        yield Row(
+            NAME,
+            f"{label}{', one core busy' if busy else ''}: move -> painted, {size}x{size}"
+            f" ({w}x{h} frames)",
+            "ms",
+            f["median_ms"],
+            m["per_move_ms"],
+            baseline="kernel side (editor row: move + frame)",
+            baseline_value=t_kernel,
+            baseline_runs=kernel,
+            ratio=f["median_ms"] / t_kernel,
+            ratio_label="x the kernel side",
+            target=f"median <= {TARGET_MS:.0f}, p90 <= {TARGET_P90_MS:.0f}, >= 30 fps, "
+                   f"first frame <= {TARGET_FIRST_MS:.0f}, session's first <= "
+                   f"{TARGET_SESSION_FIRST_MS:.0f} ms",
+            met=met,
+            info={
+                "measured": f"headless Chromium on this machine; {drags} drags of {steps}"
+                            f" moves at {MOVE_HZ:.0f} Hz (Playwright), the first the"
+                            " session's; each move: its timeStamp -> the animation frame"
+                            " after the first frame showing it or a later move",
+                **{k: round(v, 1) for k, v in f.items()},
+                "frames_during_drag": m["frames_during_drag"],
+                "moves": m["moves"],
+                "unanswered_moves": m["unanswered"],
+                "formats": m["formats"],
+                "breakdown_median_ms": breakdown(m),
+                "load_average_1min_before": load,
+                "page_errors": m["page_errors"],
+            },
+        )
 
 
-if __name__ == "__main__":  # python -m benchmarks.bench_browser [size]: one measurement
+if __name__ == "__main__":  # python -m benchmarks.bench_browser [app|lab] [busy]
     from .scenes import SPHERE_XML
 
-    result = measure(SPHERE_XML, size=int(sys.argv[1]) if len(sys.argv) > 1 else 384)
+    front = sys.argv[1] if len(sys.argv) > 1 else "app"
+    result = measure(front, SPHERE_XML, busy="busy" in sys.argv[2:])
     print(summary(result))
+    print({k: round(v, 1) for k, v in figures(result).items()})
     print({k: round(v, 1) for k, v in breakdown(result).items()})

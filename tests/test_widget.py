@@ -452,3 +452,32 @@ def test_settings_changed_after_construction_are_checked_too(name, value):
         setattr(e, name, value)
     assert getattr(e, name) == before
     assert e.get_frame() is not None  # still draws
+
+
+def test_the_warm_up_drag_leaves_no_trace():
+    """Before the first drag the editor compiles a drag's kernels off the record: the scene,
+    its edits, undo and redo, and every pixel stay as they were."""
+    from mi_shadeedit.ui.core import warm_up
+
+    e = _editor(distance=4.5, fov=30)
+    e.drag_pixels((40.5, 40.5), (55.5, 50.5))
+    e.drag_pixels((50.5, 50.5), (45.5, 60.5))
+    e.undo()  # one edit to redo
+    _rest(e)
+    frames = _frames_until_done(e)
+    drags = list(e.session.edits.drags)
+    warm_up(e)
+    assert e.progressive.prepare() is False  # warm_up traced the view already
+    assert e.session.edits.drags == drags and e.session.edit_count == 1
+    e._changed()
+    np.testing.assert_array_equal(_frames_until_done(e)[-1][0], frames[-1][0])
+    e.redo()
+    assert len(e.session.edits.drags) == 2
+    # The drag after it starts from the view traced at rest: its frame is the rendered one.
+    e.handle_event(_event("pointer_down", 40.5, 40.5))
+    e.handle_event(_event("pointer_move", 48.5, 44.5))
+    reshaded = e.get_frame()
+    assert e.frame_spp == 1
+    e.reshade = False
+    e._changed()
+    np.testing.assert_array_equal(e.get_frame(), reshaded)

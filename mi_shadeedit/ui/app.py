@@ -122,6 +122,11 @@ class App(EditorCore):
         return {**super().state(), "notice": self.notice}
 
     # ------------------------------------------------------------ the page's commands
+    def handle_event(self, event: dict) -> None:
+        if event.get("type") == "pointer_down":
+            self.notice = ""  # what the last command did is old news once the user edits
+        super().handle_event(event)
+
     def _command(self, name: str, content: dict) -> None:
         self.notice = ""
         self.gestures.message = ""

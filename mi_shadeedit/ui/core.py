@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from pathlib import Path
 
 import drjit as dr
@@ -79,6 +80,7 @@ class EditorCore:
         self.leave_core = True
         self._saved_threads: int | None = None
         self._state_sent: dict | None = None
+        self._warmed = False  # the kernels of a drag were compiled (warm_up)
         self.page_is_local = False  # the page runs on this machine (the app, the link)
 
     # ------------------------------------------------------------ settings
@@ -272,14 +274,34 @@ class EditorCore:
 
     def _draw(self) -> int | None:
         """The pacer's draw: the next frame, sent; returns its index (None: nothing sent)."""
+        t0 = time.perf_counter()
         frame = self._next_frame()
         self._send_state_if_changed()
         if frame is None:
             return None
+        if self.progressive.finished and not self.interacting:
+            self.pacer.when_idle(self._idle)
         index = self.pacer.sent + 1
+        # What the frame shows (the page's time and position of the newest event in it) and
+        # how long it took: the browser benchmark's figures.
         header = {"type": "frame", "index": index, "spp": self.frame_spp,
-                  "finished": self.frame_spp >= self.spp, "t": self.gestures.event_time}
+                  "finished": self.frame_spp >= self.spp, "t": self.gestures.event_time,
+                  "xy": self.gestures.event_xy,
+                  "draw_ms": round((time.perf_counter() - t0) * 1e3, 2)}
         return index if self._send_frame(frame, header) else None
+
+    def _idle(self) -> None:
+        """Nothing to draw and no button down: prepare the next drag's first frame (its
+        re-shading view, and once a session the kernels of a drag, compiled)."""
+        if self.interacting or self.pacer.requested:
+            return
+        try:
+            if not self._warmed:
+                self._warmed = True
+                warm_up(self)
+            self.progressive.prepare()
+        except ShadeEditError:
+            pass  # a scene the drag cannot start on: the first drag will say why
 
     def _resting_in(self) -> float:
         return resting_in(self.gestures.moved_at, self.rest_seconds)
@@ -297,8 +319,6 @@ class EditorCore:
             self.request_draw()
 
     def _button(self, down: bool) -> None:
-        if down:
-            self.progressive.drag_started()
         self._share_cores(down)
 
     def _share_cores(self, held: bool) -> None:
@@ -377,6 +397,30 @@ class EditorCore:
 
     def _send_state(self, state: dict) -> None:
         raise NotImplementedError
+
+
+def warm_up(editor: EditorCore) -> None:
+    """Compile what a drag runs before the user's first one, off the record: a drag of a
+    few pixels on the object under the middle of the view, previewed, re-shaded and taken
+    back. The scene, its edits and undo history are as they were (tests/test_widget.py)."""
+    g, session = editor.gestures, editor.session
+    w, h = g.frame_resolution(False)
+    sensor = g.camera(False)
+    for fx, fy in ((0.5, 0.5), (0.4, 0.4), (0.6, 0.6), (0.4, 0.6), (0.6, 0.4)):
+        pick = session.pick(fx * w - 0.5, fy * h - 0.5, sensor=sensor)
+        if pick is not None:
+            break
+    else:
+        return
+    drag = session.begin_drag(pick.point, shape=pick.shape, **g.kernel_args)
+    try:
+        target = session.pick(fx * w + 2.5, fy * h + 1.5, nearest=True, sensor=sensor,
+                              shape=pick.shape)
+        drag.preview(target.point)
+        if editor.progressive.prepare() or editor.progressive._reshade is not None:  # noqa: SLF001
+            editor.progressive._reshade.frame(editor.progressive.background_rgb())  # noqa: SLF001
+    finally:
+        drag.cancel()
 
 
 def output_path(text, what: str) -> Path:

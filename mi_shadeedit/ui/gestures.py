@@ -102,6 +102,7 @@ class Gestures:
         self.pending: dict | None = None  # the newest pointer move, applied when drawn
         self.moved_at = -math.inf  # time.monotonic() of the newest pointer move
         self.event_time: float | None = None  # the page's timestamp of the newest event
+        self.event_xy: tuple[float, float] | None = None  # and its position
         #: Called with True when a button goes down, False when it comes up.
         self.on_button: Callable[[bool], None] = lambda down: None
         self.message = ""  # the last problem a gesture ran into
@@ -195,10 +196,10 @@ class Gestures:
             self.resize(event.get("width"), event.get("height"),
                         event.get("pixel_ratio", event.get("ratio", 1.0)))
         elif kind == "pointer_down":
-            self.event_time = stamp
+            self.event_time, self.event_xy = stamp, (event.get("x"), event.get("y"))
             self._pointer_down(event)
         elif kind == "pointer_up" and self.gesture:
-            self.event_time = stamp
+            self.event_time, self.event_xy = stamp, (event.get("x"), event.get("y"))
             self._pointer_move(event)
             exact = False
             if self.drag is not None:
@@ -240,6 +241,7 @@ class Gestures:
         event, self.pending = self.pending, None
         if event is not None and self.gesture:
             self.event_time = event.get("timestamp", event.get("time_stamp"))
+            self.event_xy = (event.get("x"), event.get("y"))
             self._pointer_move(event)
 
     def _pointer_down(self, event: dict) -> None:

@@ -56,7 +56,7 @@ class ProgressiveFrame:
         self.spp, self.drag_spp, self.background = spp, drag_spp, background
         #: "auto", True or False: see :attr:`mi_shadeedit.widget.Editor.reshade`.
         self.reshade = "auto"
-        self._reshade: Reshade | None = None  # the view of the drag in progress
+        self._reshade: Reshade | None = None  # the re-shading view of the camera
         # The sum of the passes (flat RGBA film values, Dr.Jit), their samples per pixel, its
         # resolution and its sRGB bytes.
         self._sum = None
@@ -74,10 +74,23 @@ class ProgressiveFrame:
         """What is shown changed: the next frame starts again from one pass."""
         self._sum, self.sum_spp, self.frame = None, 0, None
 
-    def drag_started(self) -> None:
-        """A button went down: the drag's re-shading view is traced again at its first
-        frame (the scene may differ from the last drag's)."""
-        self._reshade = None
+    def prepare(self) -> bool:
+        """Trace the re-shading view of the next drag now (the pointer rests), so that the
+        drag's first frame only shades: True if there was work to do.
+
+        A view's hits and light samples depend on the camera and the geometry alone, which
+        edits leave as they are (an edit changes what the BSDF reads at a hit); it is kept
+        until the camera changes.
+        """
+        if not self._reshading() or self.drag_spp != 1 or self.spp == 1:
+            return False
+        sensor = self.gestures.camera(True)
+        if self._reshade is not None and self._reshade.sensor is sensor:
+            return False
+        self._reshade = Reshade(self.session.scene, sensor,
+                                [s.shape for s in self.session.shapes.values()])
+        self._reshade.frame(self.background_rgb())  # its unedited pixels' bytes, kept
+        return True
 
     def refine(self) -> np.ndarray:
         """One more pass; returns the average so far as sRGB bytes ``(H, W, 4)``."""
@@ -228,6 +241,13 @@ class Pacer:
         if index > self.acked and index <= self.sent:
             self.acked = index
             self._soon()
+
+    def when_idle(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on a later turn of the event loop (after what is queued: the frame
+        just sent goes out first, events that came meanwhile are handled first)."""
+        loop = _loop()
+        if loop is not None:
+            loop.call_later(0.02, fn)
 
     def connect(self) -> None:
         """A page connected (or reloaded): nothing is in flight to it, it needs a frame."""

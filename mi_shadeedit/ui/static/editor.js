@@ -146,7 +146,7 @@ export class EditorView {
     this.keys.addEventListener('keydown', (ev) => {
       if (ev.key === '?' || (ev.key === 'Escape' && !this.help.hidden)) {
         this.toggleHelp(ev.key === 'Escape' ? false : undefined)
-      } else if (ev.key.length === 1 || ev.key === 'Escape') {
+      } else if (this._handles(ev)) {
         this._flush()
         this.send({ type: 'key_down', key: ev.key, modifiers: modifiers(ev), timestamp: ev.timeStamp / 1000 })
       } else {
@@ -160,6 +160,13 @@ export class EditorView {
       this._resize = new ResizeObserver(() => this.sendSize())
       this._resize.observe(this.stage)
     }
+  }
+
+  /** The editor's keys (any other, e.g. Ctrl+S, stays the page's). */
+  _handles (ev) {
+    const key = ev.key.toLowerCase()
+    if (ev.ctrlKey || ev.metaKey) { return key === 'z' || key === 'y' }
+    return !ev.altKey && key.length === 1 && 'rdstpqf'.includes(key)
   }
 
   _flush () {
