@@ -1,4 +1,4 @@
-"""Editor: a pointer move in the Jupyter widget -> the frame it sends (the kernel's side).
+"""Editor: a pointer move in the editor -> the frame it sends (Python's side).
 
 What the browser adds on top (input, websocket, pacing, decoding, painting) is measured by
 ``bench_browser`` ("editor in browser"), next to this row.
@@ -7,7 +7,6 @@ What the browser adds on top (input, websocket, pacing, decoding, painting) is m
 from __future__ import annotations
 
 import contextlib
-import io
 import os
 from collections.abc import Iterator
 
@@ -25,19 +24,24 @@ def kernel_step(size: int, repeats: int, warm: KernelLog | None = None,
                 timed: KernelLog | None = None) -> dict:
     """Time the kernel's side of a pointer move in a ``size`` x ``size`` editor.
 
-    A step is what jupyter_rfb runs per move: ``handle_event(pointer_move)``, ``get_frame``
+    A step is what the editor runs per move: ``handle_event(pointer_move)``, ``get_frame``
     (which applies the newest move: pick, the drag's preview; then the first pass, 1 spp at
-    the widget's resolution, to sRGB bytes) and the JPEG encoding of it. The baseline is the
-    same frame without the move (the progressive frame started over, drawn and encoded).
+    the view's resolution, to sRGB bytes) and the frame message of its changed rectangle (what
+    the direct link and the app send). The baseline is the same frame without the move (the
+    progressive frame started over, drawn and sent).
     Returns the runs of both, the editor and the pointer seed.
     """
     register()
-    from jupyter_rfb._utils import array2compressed
+    import numpy as np
 
+    from mi_shadeedit.ui.core import warm_up
+    from mi_shadeedit.ui.transport import changed_rect, frame_message
     from mi_shadeedit.widget import Editor
 
-    with contextlib.redirect_stdout(io.StringIO()):  # jupyter_rfb displays an output area
-        editor = Editor(SPHERE_XML, size=(size, size))
+    editor = Editor(SPHERE_XML, size=(size, size))
+    warm_up(editor)  # as the editor does while the page shows its first frames
+    editor.progressive.prepare()
+    last = [None]
     seed = int.from_bytes(os.urandom(4), "little")  # new positions every run (see pointer_path)
     path = pointer_path(size, 2 + repeats, seed)
     editor.handle_event({"event_type": "pointer_down", "x": 0.55 * size, "y": 0.45 * size,
@@ -45,7 +49,10 @@ def kernel_step(size: int, repeats: int, warm: KernelLog | None = None,
 
     def send(frame) -> None:
         assert frame is not None
-        array2compressed(frame, editor.quality)  # JPEG: a first pass, as the widget sends it
+        rgba = editor.progressive.frame
+        x0, y0, x1, y1 = changed_rect(last[0], rgba)
+        last[0] = rgba
+        frame_message({"x": x0}, np.ascontiguousarray(rgba[y0:y1, x0:x1]).tobytes())
 
     def step(i: int) -> None:
         x, y = path[i + 1]
@@ -67,7 +74,7 @@ def kernel_step(size: int, repeats: int, warm: KernelLog | None = None,
 
 @benchmark(NAME, order=35)
 def run(cfg: Config) -> Iterator[Row]:
-    """pointer move -> encoded frame in the jupyter_rfb widget; baseline: the frame alone."""
+    """pointer move -> the frame message in the editor; baseline: the frame alone."""
     size = cfg.pick(384, 48)
     warm, timed = KernelLog(), KernelLog()
     r = kernel_step(size, cfg.repeats, warm, timed)
@@ -76,7 +83,7 @@ def run(cfg: Config) -> Iterator[Row]:
     w, h = editor.frame_resolution(True)
     yield Row(
         NAME,
-        f"pointer move {size}x{size} widget ({w}x{h} frames, {editor.drag_spp} spp, JPEG)",
+        f"pointer move {size}x{size} view ({w}x{h} frames, {editor.drag_spp} spp, raw)",
         "ms",
         t,
         steps,
@@ -91,7 +98,8 @@ def run(cfg: Config) -> Iterator[Row]:
             "vertices": len(editor.session.editable().rest),
             "pointer_seed": r["pointer_seed"],
             "step": "handle_event(pointer_move); get_frame (pick, DragInProgress.preview,"
-                    " a 1 spp pass at the widget's resolution, sRGB bytes); JPEG encoding",
+                    " a 1 spp re-shaded pass at the view's resolution, sRGB bytes); the"
+                    " changed rectangle's frame message",
             "warmup_kernels": warm.summary(),
             "timed_kernels": timed.summary(),
         },

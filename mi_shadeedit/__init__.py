@@ -36,7 +36,7 @@ def __getattr__(name):
         from .session import Session
 
         return Session
-    if name == "Editor":  # the Jupyter editor: needs the `editor` extra (jupyter_rfb)
+    if name == "Editor":  # the Jupyter editor: needs the `editor` extra (anywidget)
         from .widget import Editor
 
         return Editor

@@ -325,6 +325,11 @@ def _add_render(sub) -> None:
     r.set_defaults(func=cmd_render)
 
 
+@_argument
+def _port(text: str) -> int:
+    return parse_number(text, "port", lo=0, hi=65535, integer=True)
+
+
 def cmd_edit(args) -> None:
     scene = resolve_input(args.scene, "scene file")
     edits = resolve_input(args.edits, "edit file") if args.edits else None
@@ -354,7 +359,8 @@ def _add_edit(sub) -> None:
                    metavar="WxH", help="the view's size in the page (default: 512x512)")
     e.add_argument("--spp", type=_spp, help="samples per pixel of a frame at rest"
                                             " (default: 16)")
-    e.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: any free)")
+    e.add_argument("--port", type=_port, default=0,
+                   help="port on 127.0.0.1, 1 to 65535 (default: any free one)")
     e.add_argument("--no-browser", action="store_true", help="print the address only")
     e.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb)")
     e.add_argument("-D", dest="define", action="append", type=_define, metavar="KEY=VALUE",

@@ -232,17 +232,20 @@ def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
     that can be 50 ms of wall time, and the first case fails that way.)
     """
     out = tmp_path / "out.png"
-    proc = subprocess.Popen([_console_script(), "render", "sphere", "--spp", "1024",
-                             "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            cwd=tmp_path)
-    try:
-        time.sleep(delay)
-        proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    for _ in range(3):  # again only if the signal came before Python ran (see above)
+        proc = subprocess.Popen([_console_script(), "render", "sphere", "--spp", "1024",
+                                 "-o", str(out)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, cwd=tmp_path)
+        try:
+            time.sleep(delay)
+            proc.send_signal(signal.SIGINT)
+            stdout, stderr = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        if not (proc.returncode == -signal.SIGINT and not stderr and delay < 0.1):
+            break
     err = stderr.decode(errors="replace")
     assert "Traceback" not in err and "Fatal Python error" not in err, err
     assert proc.returncode == 130, (proc.returncode, err)

@@ -72,7 +72,11 @@ class App(EditorCore):
 
     def start(self) -> None:
         """Serve the page (on the running asyncio loop, or the one this thread runs next)."""
-        self.server.start()
+        try:
+            self.server.start()
+        except OSError as e:  # the port is taken, or not ours to take
+            raise ShadeEditError(f"cannot serve the editor on 127.0.0.1:{self.server._port}:"  # noqa: SLF001
+                                 f" {e.strerror or e}") from None
         self.server.origins = set(self.server.page_origins)
 
     def stop(self) -> None:

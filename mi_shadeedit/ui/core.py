@@ -179,10 +179,23 @@ class EditorCore:
         """Degrees the view has orbited about :attr:`orbit_center`, around the up axis."""
         return self.gestures.azimuth
 
+    @azimuth.setter
+    def azimuth(self, degrees: float) -> None:
+        self.gestures.azimuth = number(degrees, "azimuth") % 360.0
+        self._changed()
+
     @property
     def elevation(self) -> float:
         """Degrees the view has orbited up (negative: down)."""
         return self.gestures.elevation
+
+    @elevation.setter
+    def elevation(self, degrees: float) -> None:
+        from .gestures import MAX_ELEVATION
+
+        self.gestures.elevation = number(degrees, "elevation", lo=-MAX_ELEVATION,
+                                         hi=MAX_ELEVATION)
+        self._changed()
 
     @property
     def orbit_center(self) -> np.ndarray:
