@@ -360,7 +360,7 @@ def _add_edit(sub) -> None:
     e.add_argument("--spp", type=_spp, help="samples per pixel of a frame at rest"
                                             " (default: 16)")
     e.add_argument("--port", type=_port, default=0,
-                   help="port on 127.0.0.1, 1 to 65535 (default: any free one)")
+                   help="port on 127.0.0.1, 1 to 65535 (default 0: any free one)")
     e.add_argument("--no-browser", action="store_true", help="print the address only")
     e.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb)")
     e.add_argument("-D", dest="define", action="append", type=_define, metavar="KEY=VALUE",

@@ -30,8 +30,8 @@ from .frames import composite, pack, to_numpy
 
 def direct_settings(integrator: mi.Integrator) -> dict | None:
     """The ``direct`` integrator's settings (``emitter_samples``, ``bsdf_samples``,
-    ``hide_emitters``), or None if ``integrator`` is another one."""
-    if integrator.class_name() != "DirectIntegrator":
+    ``hide_emitters``), or None if ``integrator`` is another one (or None)."""
+    if integrator is None or integrator.class_name() != "DirectIntegrator":
         return None
     settings = {"emitter_samples": 1, "bsdf_samples": 1}
     for line in str(integrator).splitlines():  # "  emitter_samples = 1," (its to_string)

@@ -20,7 +20,8 @@ def _start(*args, cwd):
     return proc
 
 
-def test_it_prints_its_address_serves_the_page_and_stops_on_ctrl_c(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_it_prints_its_address_serves_the_page_and_stops_on_a_signal(tmp_path, signum):
     proc = _start(str(SPHERE_XML), "--size", "64x64", cwd=tmp_path)
     try:
         line = proc.stdout.readline()
@@ -32,10 +33,12 @@ def test_it_prints_its_address_serves_the_page_and_stops_on_ctrl_c(tmp_path):
             urllib.request.urlopen(url.split("?")[0], timeout=30)
         assert info.value.code == 403
     finally:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
-    assert "shadeedit: stopped" in out and "Traceback" not in err
+    assert "shadeedit: stopped" in out, out
+    # Stopping is no error; the one line on stderr is the refused request without a token.
+    assert [line.split()[0] for line in err.splitlines()] == ["403"], err
     assert not (tmp_path / "sphere.edits.json").exists()  # nothing edited: nothing saved
 
 
@@ -62,3 +65,21 @@ def test_a_port_in_use_is_one_line(tmp_path):
                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.splitlines()) == 1, r.stderr
     assert f"cannot serve the editor on 127.0.0.1:{port}" in r.stderr
+
+
+def test_a_scene_with_nothing_to_edit_says_so_at_once(tmp_path):
+    import mi_shadeedit as se
+    from mi_shadeedit.ui.app import App
+
+    xml = tmp_path / "plain.xml"
+    xml.write_text("""<scene version="3.0.0">
+        <sensor type="perspective"><transform name="to_world">
+            <lookat origin="0, -4, 0" target="0, 0, 0" up="0, 0, 1"/></transform>
+            <film type="hdrfilm"><integer name="width" value="32"/>
+            <integer name="height" value="32"/></film></sensor>
+        <emitter type="constant"/>
+        <shape type="sphere"><bsdf type="diffuse"/></shape>
+    </scene>""")
+    app = App(se.Session(xml), size=(32, 32), spp=1)
+    assert "no shape with the shadeedit material" in app.message
+    assert app.get_frame() is not None  # it still shows the scene (and orbits)

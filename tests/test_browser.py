@@ -161,6 +161,17 @@ def test_the_standalone_app_drags_undoes_saves_loads_renders_and_survives_a_relo
             before = _settle(page, tmp_path)
             box = page.locator(harness.CANVAS).bounding_box()
             assert (round(box["width"]), round(box["height"])) == (SIZE, SIZE)
+            # The page's keys work from the start, before any click; Esc closes the help.
+            page.keyboard.press("?")
+            assert page.locator(".se-help").is_visible()
+            page.keyboard.press("Escape")
+            assert not page.locator(".se-help").is_visible()
+            page.keyboard.press("s")
+            page.wait_for_function("document.querySelector('.shadeedit').dataset.tool"
+                                   " === 'scale'")
+            page.get_by_role("button", name="Drag").click()
+            page.wait_for_function("document.querySelector('.shadeedit').dataset.tool"
+                                   " === 'drag'")
 
             t_down, t1 = _drag(page, box)
             after = _settle(page, tmp_path, previous=before)
@@ -197,12 +208,13 @@ def test_the_standalone_app_drags_undoes_saves_loads_renders_and_survives_a_relo
                                    ".startsWith('wrote')", timeout=120_000)
             assert image_file.is_file()
 
-            # The help overlay: "?" shows the keys.
+            # The help overlay: "?" shows the keys (after a click on the canvas too); a click
+            # on it closes it.
             page.locator(harness.CANVAS).click(position={"x": 5, "y": 5})
             page.keyboard.press("?")
             assert page.locator(".se-help").is_visible()
             assert "undo" in page.locator(".se-help").inner_text().lower()
-            page.keyboard.press("Escape")
+            page.locator(".se-help").click()
             assert not page.locator(".se-help").is_visible()
 
             # The page reloads: frames again, and a drag works.

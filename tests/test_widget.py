@@ -444,7 +444,8 @@ def test_an_unknown_tool_is_one_clear_error():
 
 @pytest.mark.parametrize(("name", "value"), [
     ("spp", 0), ("spp", 2.5), ("spp", "4"), ("drag_spp", -1), ("drag_scale", 0),
-    ("drag_scale", 1.5), ("reshade", "bogus"), ("reshade", 1), ("tool", None)])
+    ("drag_scale", 1.5), ("reshade", "bogus"), ("reshade", 1), ("tool", None),
+    ("elevation", 90), ("azimuth", "x")])
 def test_settings_changed_after_construction_are_checked_too(name, value):
     e = _editor()
     before = getattr(e, name)
@@ -481,3 +482,9 @@ def test_the_warm_up_drag_leaves_no_trace():
     e.reshade = False
     e._changed()
     np.testing.assert_array_equal(e.get_frame(), reshaded)
+
+
+def test_render_is_not_given_a_file_name():
+    e = _editor()
+    with pytest.raises(se.ShadeEditError, match="interacting must be True, False or None"):
+        e.render("x.png")

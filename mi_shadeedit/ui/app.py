@@ -227,6 +227,8 @@ def serve(app: App, open_browser: bool = True, out=None) -> None:
     """Run ``app`` until Ctrl-C: print its address, open the user's browser on it, and on
     the way out save edits made since the last save (never lost)."""
     import asyncio
+    import contextlib
+    import signal
     import sys
     import webbrowser
 
@@ -241,11 +243,21 @@ def serve(app: App, open_browser: bool = True, out=None) -> None:
                 webbrowser.open(app.url)
             except Exception:  # no browser here: the address is printed
                 pass
-        await asyncio.Event().wait()  # until Ctrl-C
+        # Ctrl-C and SIGTERM stop the loop between two callbacks (an exception raised by a
+        # signal handler inside a callback would be logged by asyncio and lost).
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(ValueError, RuntimeError, NotImplementedError):
+                loop.add_signal_handler(signum, stop.set)
+        await stop.wait()
+
+    from ..fileio import Terminated
 
     try:
         asyncio.run(main())
-    except KeyboardInterrupt:  # how the app is stopped: not an error
+        print("shadeedit: stopped", file=out, flush=True)
+    except (KeyboardInterrupt, Terminated):  # before the loop's handlers were in place
         print("shadeedit: stopped", file=out, flush=True)
     finally:
         app.stop()
@@ -253,5 +265,5 @@ def serve(app: App, open_browser: bool = True, out=None) -> None:
             path = app.edits_path
             app.session.save_edits(path)
             n = len(app.session._history)  # noqa: SLF001
-            print(f"shadeedit: saved {n} unsaved edit{'s' * (n != 1)} to {path}", file=out,
-                  flush=True)
+            print(f"shadeedit: saved the {n} edit{'s' * (n != 1)} to {path} (there were"
+                  " unsaved changes)", file=out, flush=True)

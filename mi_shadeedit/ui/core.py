@@ -31,7 +31,7 @@ HELP = [
     ("Ctrl+Z / Ctrl+Y", "undo / redo"),
     ("R", "back to the scene's camera"),
     ("F", "soundness overlay (folds red, stretch blue)"),
-    ("?", "this help"),
+    ("?", "this help (Esc or a click closes it)"),
 ]
 
 
@@ -82,6 +82,9 @@ class EditorCore:
         self._state_sent: dict | None = None
         self._warmed = False  # the kernels of a drag were compiled (warm_up)
         self.page_is_local = False  # the page runs on this machine (the app, the link)
+        if not session.shapes:  # said at once, not after a drag that silently does nothing
+            self.gestures.message = ("this scene has no shape with the shadeedit material:"
+                                     " nothing to edit (you can orbit)")
 
     # ------------------------------------------------------------ settings
     @property
@@ -240,6 +243,10 @@ class EditorCore:
                seed: int = 0) -> np.ndarray:
         """The current view as a linear ``(H, W, 3)`` float32 image, in one pass of ``spp``
         samples per pixel (default: ``drag_spp`` while interacting, else ``spp``)."""
+        if interacting is not None and not isinstance(interacting, bool):
+            raise ShadeEditError(f"interacting must be True, False or None, got {interacting!r}"
+                                 " (to write a file: shadeedit render, or"
+                                 " mi_shadeedit.fileio.write_image(path, editor.render()))")
         self.gestures.guarded(self.gestures.flush)
         fast = self.interacting if interacting is None else interacting
         if spp is None:

@@ -141,7 +141,7 @@ class ProgressiveFrame:
         import mitsuba as mi
 
         image = mi.render(self.session.scene, sensor=self.gestures.camera(), spp=spp,
-                          seed=seed)
+                          seed=seed, integrator=self.session.integrator)
         return image.array
 
     def _reshade_view(self) -> Reshade | None:

@@ -143,23 +143,33 @@ export class EditorView {
     canvas.addEventListener('pointerup', up, opts)
     canvas.addEventListener('pointercancel', up, opts)
     canvas.addEventListener('contextmenu', (ev) => { ev.preventDefault(); ev.stopPropagation() }, opts)
-    this.keys.addEventListener('keydown', (ev) => {
-      if (ev.key === '?' || (ev.key === 'Escape' && !this.help.hidden)) {
-        this.toggleHelp(ev.key === 'Escape' ? false : undefined)
-      } else if (this._handles(ev)) {
-        this._flush()
-        this.send({ type: 'key_down', key: ev.key, modifiers: modifiers(ev), timestamp: ev.timeStamp / 1000 })
-      } else {
-        return
-      }
-      ev.preventDefault()
-      ev.stopPropagation() // not the notebook's shortcut for the same key
-    }, opts)
+    this.keys.addEventListener('keydown', (ev) => this.onKey(ev), opts)
+    // The focus goes where a click puts it: after a click on the canvas (mouse-down's
+    // default would move it to the page), on the help, or on a toolbar button, back to keys.
+    const refocus = () => this.keys.focus({ preventScroll: true })
+    canvas.addEventListener('mousedown', (ev) => ev.preventDefault(), opts)
+    canvas.addEventListener('pointerup', refocus, opts)
+    this.help.addEventListener('click', () => { this.toggleHelp(false); refocus() }, opts)
     this.keys.addEventListener('input', () => { this.keys.value = '' }, opts)
     if (typeof ResizeObserver !== 'undefined') {
       this._resize = new ResizeObserver(() => this.sendSize())
       this._resize.observe(this.stage)
     }
+  }
+
+  /** A key typed in the editor (its hidden key field, or the app's page): sent to Python
+   * if it is one of the editor's, "?" and Esc for the help; any other stays the page's. */
+  onKey (ev) {
+    if (ev.key === '?' || (ev.key === 'Escape' && !this.help.hidden)) {
+      this.toggleHelp(ev.key === 'Escape' ? false : undefined)
+    } else if (this._handles(ev)) {
+      this._flush()
+      this.send({ type: 'key_down', key: ev.key, modifiers: modifiers(ev), timestamp: ev.timeStamp / 1000 })
+    } else {
+      return
+    }
+    ev.preventDefault()
+    ev.stopPropagation() // not the notebook's shortcut for the same key
   }
 
   /** The editor's keys (any other, e.g. Ctrl+S, stays the page's). */
@@ -358,6 +368,13 @@ export function mount (root, { url, width, height }) {
     setTimeout(connect, 1000)
   })
   connect()
+  // The page is the editor's: keys typed anywhere on it but in a text field are its keys.
+  document.addEventListener('keydown', (ev) => {
+    const t = ev.target
+    if (t === view.keys || (t && (t.tagName === 'INPUT' || t.tagName === 'TEXTAREA'))) { return }
+    view.onKey(ev)
+  })
+  view.keys.focus({ preventScroll: true })
   return view
 }
 
