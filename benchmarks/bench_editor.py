@@ -32,10 +32,8 @@ def kernel_step(size: int, repeats: int, warm: KernelLog | None = None,
     Returns the runs of both, the editor and the pointer seed.
     """
     register()
-    import numpy as np
-
     from mi_shadeedit.ui.core import warm_up
-    from mi_shadeedit.ui.transport import changed_rect, frame_message
+    from mi_shadeedit.ui.transport import raw_frame
     from mi_shadeedit.widget import Editor
 
     editor = Editor(SPHERE_XML, size=(size, size))
@@ -50,9 +48,8 @@ def kernel_step(size: int, repeats: int, warm: KernelLog | None = None,
     def send(frame) -> None:
         assert frame is not None
         rgba = editor.progressive.frame
-        x0, y0, x1, y1 = changed_rect(last[0], rgba)
+        raw_frame(last[0], rgba, {"type": "frame"})
         last[0] = rgba
-        frame_message({"x": x0}, np.ascontiguousarray(rgba[y0:y1, x0:x1]).tobytes())
 
     def step(i: int) -> None:
         x, y = path[i + 1]

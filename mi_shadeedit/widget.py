@@ -56,7 +56,7 @@ from .ui.gestures import (  # noqa: F401  (the editor's constants, where they we
     TOOLS,
 )
 from .ui.progressive import BACKGROUND, REFINE_SAMPLES, REST_SECONDS  # noqa: F401
-from .ui.transport import Server, changed_rect, encode, frame_message  # noqa: F401
+from .ui.transport import Server, changed_rect, encode, frame_message, raw_frame  # noqa: F401
 
 try:
     import anywidget
@@ -184,18 +184,16 @@ class Editor(anywidget.AnyWidget, EditorCore):
     def _send_frame(self, rgba: np.ndarray, header: dict) -> bool:
         """Raw RGBA pixels of the rectangle that changed over the link; over the comm the
         whole frame as JPEG, PNG once finished."""
-        h, w = rgba.shape[:2]
-        header = {**header, "frame_width": w, "frame_height": h}
         if self.linked:
-            x0, y0, x1, y1 = changed_rect(self._link_sent, rgba)
+            message = raw_frame(self._link_sent, rgba, header)
             self._link_sent = rgba
-            header.update(format="raw", x=x0, y=y0, width=x1 - x0, height=y1 - y0)
-            pixels = np.ascontiguousarray(rgba[y0:y1, x0:x1]).tobytes()
-            if self._link.send(frame_message(header, pixels)):
+            if self._link.send(message):
                 return True
         self._link_sent = None
+        h, w = rgba.shape[:2]
         fmt, data = encode(rgba, lossless=bool(header.get("finished")))
-        header.update(format=fmt, x=0, y=0, width=w, height=h)
+        header = {**header, "format": fmt, "frame_width": w, "frame_height": h, "x": 0,
+                  "y": 0, "width": w, "height": h}
         self.send(header, [data])
         return True
 

@@ -26,7 +26,7 @@ from ..session import Session
 from ..values import MAX_SPP, number
 from .core import EditorCore, output_path
 from .progressive import BACKGROUND
-from .transport import Server, changed_rect
+from .transport import Server, raw_frame
 
 STATIC = Path(__file__).parent / "static"
 
@@ -107,17 +107,9 @@ class App(EditorCore):
         super()._hello(content)
 
     def _send_frame(self, rgba: np.ndarray, header: dict) -> bool:
-        h, w = rgba.shape[:2]
-        # Only the rectangle that changed since the last frame sent (a drag changes the
-        # object's pixels alone): fewer bytes to copy, send and put on the canvas.
-        x0, y0, x1, y1 = changed_rect(self._sent, rgba)
+        message = raw_frame(self._sent, rgba, header)
         self._sent = rgba
-        from .transport import frame_message
-
-        header = {**header, "format": "raw", "frame_width": w, "frame_height": h,
-                  "x": x0, "y": y0, "width": x1 - x0, "height": y1 - y0}
-        return self.server.send(frame_message(header, np.ascontiguousarray(rgba[y0:y1, x0:x1])
-                                              .tobytes()))
+        return self.server.send(message)
 
     def _send_state(self, state: dict) -> None:
         self.server.send_json(state)

@@ -437,8 +437,9 @@ def warm_up(editor: EditorCore) -> None:
         target = session.pick(fx * w + 2.5, fy * h + 1.5, nearest=True, sensor=sensor,
                               shape=pick.shape)
         drag.preview(target.point)
-        if editor.progressive.prepare() or editor.progressive._reshade is not None:  # noqa: SLF001
-            editor.progressive._reshade.frame(editor.progressive.background_rgb())  # noqa: SLF001
+        # The view (traced if it is not yet) and its frame with the drag shown: the kernels
+        # of a drag's frames. An edit changes values, not kernels.
+        editor.progressive.prepare(force_frame=True)
     finally:
         drag.cancel()
 

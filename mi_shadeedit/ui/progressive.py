@@ -74,23 +74,24 @@ class ProgressiveFrame:
         """What is shown changed: the next frame starts again from one pass."""
         self._sum, self.sum_spp, self.frame = None, 0, None
 
-    def prepare(self) -> bool:
+    def prepare(self, force_frame: bool = False) -> bool:
         """Trace the re-shading view of the next drag now (the pointer rests), so that the
         drag's first frame only shades: True if there was work to do.
 
         A view's hits and light samples depend on the camera and the geometry alone, which
         edits leave as they are (an edit changes what the BSDF reads at a hit); it is kept
-        until the camera changes.
+        until the camera changes. ``force_frame`` makes its frame even if it was traced.
         """
         if not self._reshading() or self.drag_spp != 1 or self.spp == 1:
             return False
         sensor = self.gestures.camera(True)
-        if self._reshade is not None and self._reshade.sensor is sensor:
-            return False
-        self._reshade = Reshade(self.session.scene, sensor,
-                                [s.shape for s in self.session.shapes.values()])
-        self._reshade.frame(self.background_rgb())  # its unedited pixels' bytes, kept
-        return True
+        fresh = self._reshade is None or self._reshade.sensor is not sensor
+        if fresh:
+            self._reshade = Reshade(self.session.scene, sensor,
+                                    [s.shape for s in self.session.shapes.values()])
+        if fresh or force_frame:
+            self._reshade.frame(self.background_rgb())  # its unedited pixels' bytes, kept
+        return fresh
 
     def refine(self) -> np.ndarray:
         """One more pass; returns the average so far as sRGB bytes ``(H, W, 4)``."""

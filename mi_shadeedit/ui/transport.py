@@ -61,6 +61,17 @@ def changed_rect(old: np.ndarray | None, new: np.ndarray) -> tuple[int, int, int
     return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
 
 
+def raw_frame(last: np.ndarray | None, rgba: np.ndarray, header: dict) -> bytes:
+    """The frame message of ``rgba`` (H, W, 4 bytes) for a page whose canvas shows ``last``:
+    raw pixels of the rectangle that changed only (a drag changes the object's pixels alone:
+    fewer bytes to copy, send and put on the canvas)."""
+    h, w = rgba.shape[:2]
+    x0, y0, x1, y1 = changed_rect(last, rgba)
+    header = {**header, "format": "raw", "frame_width": w, "frame_height": h,
+              "x": x0, "y": y0, "width": x1 - x0, "height": y1 - y0}
+    return frame_message(header, np.ascontiguousarray(rgba[y0:y1, x0:x1]).tobytes())
+
+
 def encode(rgba: np.ndarray, lossless: bool) -> tuple[str, bytes]:
     """``rgba`` (H, W, 4 bytes) as ("png", bytes) or ("jpeg", bytes), for the comm."""
     from PIL import Image
