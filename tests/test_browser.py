@@ -13,6 +13,7 @@ harness, benchmarks/bench_browser.py). Needs Chromium (`apt-get install chromium
 `.ci/run` installs it) and the test extra (playwright, jupyterlab).
 """
 
+import base64
 import shutil
 import sys
 import time
@@ -43,8 +44,11 @@ def _chromium() -> str:
 
 
 def _canvas_image(page, path) -> np.ndarray:
-    """The editor's canvas as the page shows it: sRGB values in [0, 1], SIZE x SIZE."""
-    page.locator(harness.CANVAS).screenshot(path=str(path))
+    """The pixels painted on the editor's canvas (read back from it, so that where the page
+    lays the canvas out, at a fractional position or not, does not blend them): sRGB values
+    in [0, 1], SIZE x SIZE; also written to ``path`` (PNG) for a look."""
+    data = page.evaluate(f"document.querySelector('{harness.CANVAS}').toDataURL('image/png')")
+    path.write_bytes(base64.b64decode(data.split(",", 1)[1]))
     image = np.array(mi.Bitmap(str(path)).convert(mi.Bitmap.PixelFormat.RGB,
                                                   mi.Struct.Type.Float32, srgb_gamma=True))
     return image[:SIZE, :SIZE]
@@ -91,11 +95,18 @@ def _drag(page, box, grab=GRAB, drop=DROP, moves=MOVES):
     return harness.drag(page, box, grab, drop, moves, rest=0.3)
 
 
+#: The passes the editor refines a frame in at SPP = 4: (samples per pixel, seed).
+PASSES = ((1, 0), (1, 1), (2, 2))
+
+
 def _twin_frame(session):
+    """What the editor's finished frame is: its passes rendered by the Session, averaged."""
     from mi_shadeedit.widget import BACKGROUND
 
     cam = session.camera((SIZE, SIZE), alpha=True)
-    return session.render(spp=SPP, sensor=cam, background=BACKGROUND)
+    assert sum(n for n, _ in PASSES) == SPP
+    return sum(n * session.render(spp=n, seed=seed, sensor=cam, background=BACKGROUND)
+               for n, seed in PASSES) / SPP
 
 
 def _srgb(image):
@@ -107,10 +118,9 @@ def _check_the_highlight_followed(before, after, edits_file, count=1):
     page showed what that drag renders: the highlight went with the mouse."""
     twin = se.Session(SPHERE_XML, width=SIZE, height=SIZE)
     want_before = _srgb(_twin_frame(twin))
-    # To a few 8-bit levels: the page's frame is refined in passes of other seeds than the
-    # twin's one pass (pixel jitter: the silhouette's coverage, steep gradients).
+    # The page shows the editor's frame to 8-bit rounding (float32 sums in another order).
     diff = np.abs(before - want_before)[2:-2, 2:-2]
-    assert np.percentile(diff, 95) <= 4 / 255 and diff.mean() < 0.005
+    assert np.percentile(diff, 99) <= 1.5 / 255 and diff.max() <= 2.5 / 255
     drags = se.load_edits(edits_file).drags
     assert len(drags) == count
     grab = twin.pick(GRAB[0] - 0.5, GRAB[1] - 0.5)
@@ -121,7 +131,7 @@ def _check_the_highlight_followed(before, after, edits_file, count=1):
     twin.drag(drags[0].source, drags[0].target, radius=drags[0].radius)
     want_after = _srgb(_twin_frame(twin))
     diff = np.abs(after - want_after)[2:-2, 2:-2]
-    assert np.percentile(diff, 95) <= 4 / 255 and diff.mean() < 0.005
+    assert np.percentile(diff, 99) <= 1.5 / 255 and diff.max() <= 2.5 / 255
     moved = _highlight_centre(after) - _highlight_centre(before)
     assert np.linalg.norm(_highlight_centre(after) - _highlight_centre(want_after)) < 1.5
     assert np.linalg.norm(moved) > 30 and moved @ np.subtract(DROP, GRAB) > 0
