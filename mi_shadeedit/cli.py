@@ -1,4 +1,5 @@
-"""The shadeedit command: render, edit, new (a scene for your own mesh), demo and doctor.
+"""The shadeedit command: render, render-sequence, edit, new (a scene for your own mesh), demo
+and doctor.
 
 Every user error is one line on stderr and exit status 2; no output file is written unless the
 whole render succeeded (it is written to a temporary file and renamed). Ctrl-C exits with
@@ -326,6 +327,34 @@ def _add_render(sub) -> None:
 
 
 @_argument
+def _frame(text: str) -> int:
+    return parse_number(text, "frame", integer=True)
+
+
+@_argument
+def _degrees(text: str) -> float:
+    return parse_number(text, "degrees", lo=-36000, hi=36000)
+
+
+@_argument
+def _workers(text: str) -> int:
+    return parse_number(text, "workers", lo=1, hi=1024, integer=True)
+
+
+@_argument
+def _fps(text: str) -> int:
+    return parse_number(text, "fps", lo=1, hi=240, integer=True)
+
+
+def _add_sequence(sub) -> None:
+    from .animation.command import add_parser
+
+    add_parser(sub, {"int": _frame, "degrees": _degrees, "spp": _spp, "seed": _seed,
+                     "resolution": _resolution, "workers": _workers, "fps": _fps,
+                     "define": _define})
+
+
+@_argument
 def _port(text: str) -> int:
     return parse_number(text, "port", lo=0, hi=65535, integer=True)
 
@@ -416,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="shadeedit", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_render(sub)
+    _add_sequence(sub)
     _add_edit(sub)
     _add_new(sub)
 
@@ -463,7 +493,7 @@ def _run(args) -> int:
     except ShadeEditError as e:
         return _fail(f"error: {e}")
     except KeyboardInterrupt:
-        return _fail("interrupted; nothing was written", 130)
+        return _fail(getattr(args, "interrupted", "interrupted; nothing was written"), 130)
     except Terminated:
         return _fail("terminated; nothing was written", 143)
     except MemoryError:
@@ -481,7 +511,8 @@ def _run(args) -> int:
 
 
 #: Options whose value may start with a minus sign (argparse would take it for an option).
-_SIGNED_OPTIONS = ("--spp", "--seed", "--resolution", "--background", "--size")
+_SIGNED_OPTIONS = ("--spp", "--seed", "--resolution", "--background", "--size", "--orbit",
+                   "--frames", "--rest", "--workers", "--fps")
 _SIGNED_VALUE = re.compile(r"-[\d.]")
 
 

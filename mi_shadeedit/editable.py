@@ -115,6 +115,9 @@ class EditableShape:
         self.to_object = np.linalg.inv(self.to_world)
         self._normal_to_world = np.linalg.inv(self.to_world[:3, :3])  # n_w = n @ inv(M)
         self.edits = Edits(mode=mode)
+        #: The stack on show when it is not ``edits`` itself: the edits at a frame of a shot
+        #: (their keys interpolated, :meth:`Session.show_frame`).
+        self.shown: list | None = None
         self._surface: Surface | None = None
         #: Seconds the first use spent preparing the surface (acceleration structure).
         self.prepare_seconds = 0.0
@@ -169,6 +172,11 @@ class EditableShape:
             kernel_args["radius"] = DEFAULT_RADIUS_FACTOR * length or 1e-6 * self.surface.size
         return Drag(a, b, **kernel_args)
 
+    @property
+    def shown_drags(self) -> list:
+        """The edits on show (oldest first)."""
+        return self.edits.drags if self.shown is None else self.shown
+
     def apply(self, params) -> None:
         """Write the data of the current edit stack into the scene parameters."""
         raise NotImplementedError
@@ -203,7 +211,8 @@ class EditableMesh(EditableShape):
             # shade with that from the start, edited or not. The mesh's own normals (its
             # shading frame, the hemisphere tests) become those too.
             welded = seam_welded_normals(world, self.faces, n_world)
-            if not np.array_equal(welded, n_world):
+            self.welds_seams = not np.array_equal(welded, n_world)
+            if self.welds_seams:
                 n_weld = _normalize(welded).astype(np.float32)
                 params[self.key_normal] = mi.Float(n_weld.ravel())
                 params[f"{prefix}vertex_normals"] = mi.Float(n_weld.ravel())
@@ -231,8 +240,14 @@ class EditableMesh(EditableShape):
         #: Whether the lattice changed since the Session last built the material's tables.
         self.lattice_changed = False
         self._world_positions = world
+        self._rest_world = (world, None if n_world is None else n_world.astype(np.float32))
         self._face_moved = np.zeros(len(self.faces), bool)
         self._vertex_faces = None
+        #: Whether another pose than the rest is on show (:meth:`show_pose`).
+        self.posed = False
+
+    #: Whether Mitsuba's normals of a seam-split mesh were welded at load (and in every pose).
+    welds_seams = False
 
     def _prefix(self, params) -> str:
         for key in params.keys():
@@ -285,10 +300,13 @@ class EditableMesh(EditableShape):
     def apply(self, params, exact: bool = True) -> bool:
         """Write the lookup of the current stack; returns whether anything changed (fast:
         the faces the newest edit reaches may show their corners' interpolation)."""
-        key = (self.edits.mode, *self.edits.drags, exact)
+        if self.posed:
+            self.show_rest(params)
+        drags = self.shown_drags
+        key = (self.edits.mode, *drags, exact)
         if key == self._written:
             return False
-        state = self.field.state(self.edits.drags, self.edits.mode, exact)
+        state = self.field.state(drags, self.edits.mode, exact)
         p, n = state.p, state.n
         rest = self.field.rest.p
         if self._last is None:
@@ -324,6 +342,79 @@ class EditableMesh(EditableShape):
         return (bool(len(rows)) or self.lattice is not lattice
                 or len(self._fallback) != fallback)
 
+    # ---------------------------------------------------------------- poses
+    def pose_normals(self, params, world: np.ndarray) -> np.ndarray | None:
+        """Mitsuba's world vertex normals of this mesh with world ``positions`` (its own rule,
+        seams welded as at load; None for a flat-shaded mesh). Leaves those positions set."""
+        prefix = self.key_normal[: -len(NORMAL_ATTRIBUTE)]
+        params[f"{prefix}vertex_positions"] = mi.Float(world.astype(np.float32).ravel())
+        params.update()
+        if self._rest_world[1] is None:
+            return None
+        n = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
+        if self.welds_seams:
+            n = _normalize(seam_welded_normals(world, self.faces, n))
+        return n
+
+    def show_pose(self, params, world: np.ndarray, normals: np.ndarray | None,
+                  located, write_positions: bool = True) -> None:
+        """Show the mesh in another pose with the shown stack's lookup carried there.
+
+        ``world``: ``(V, 3)`` the pose's world vertex positions; ``normals``: its unit world
+        vertex normals (None: flat-shaded); ``located``: the shown stack's lookup located
+        on the rest pose (:func:`~mi_shadeedit.edits.carry.locate`); ``write_positions``
+        false: :meth:`pose_normals` set them already. The Session writes the material's
+        tables next (:meth:`Session._write_lattices`).
+        """
+        from dataclasses import replace
+
+        from .edits.carry import carry
+
+        prefix = self.key_normal[: -len(NORMAL_ATTRIBUTE)]
+        flat = normals is None
+        rest_world = self._rest_world[0]
+        if flat:  # no per-pose normals to blend: the face normals of the pose
+            from .geometry.mesh import area_weighted_normals
+
+            normals = _normalize(area_weighted_normals(world, self.faces))
+        # Carried in world space: Mitsuba blends its world vertex normals.
+        vp, vn, sp, sn = carry(located, self.faces, rest_world, world, normals,
+                               self._normal_to_world)
+        m = located.moved
+        p_world = world.astype(np.float32)
+        n_world = np.zeros_like(p_world) if flat else normals.astype(np.float32)
+        p_world[m], n_world[m] = vp, vn
+        lattice = located.lattice
+        if lattice.samples:  # the material's tables take object-space samples
+            lattice = replace(lattice, p=_transform(self.to_object, sp),
+                              n=_normalize(sn @ self.to_world[:3, :3]))
+        if write_positions:
+            params[f"{prefix}vertex_positions"] = mi.Float(world.astype(np.float32).ravel())
+        if not flat:
+            params[f"{prefix}vertex_normals"] = mi.Float(normals.astype(np.float32).ravel())
+        params[self.key_position] = mi.Float(p_world.ravel())
+        params[self.key_normal] = mi.Float(n_world.ravel())
+        self._world_positions = np.asarray(world, np.float64)
+        self._face_moved = m[self.faces].any(axis=1)
+        self._set_lattice(("pose", id(located), id(world)), lattice, np.zeros(0, np.int64))
+        self.lattice_changed = True
+        self.posed = True
+
+    def show_rest(self, params) -> None:
+        """Back to the rest pose (the next :meth:`apply` writes the stack's lookup there)."""
+        prefix = self.key_normal[: -len(NORMAL_ATTRIBUTE)]
+        world, normals = self._rest_world
+        params[f"{prefix}vertex_positions"] = mi.Float(world.astype(np.float32).ravel())
+        if normals is not None:
+            params[f"{prefix}vertex_normals"] = mi.Float(normals.ravel())
+        self._world_positions = world
+        self._written = self._last = self._world = None
+        self._moved = np.zeros(len(self.rest), bool)
+        self._face_moved = np.zeros(len(self.faces), bool)
+        self._set_lattice((), Lattice.empty(), np.zeros(0, np.int64))
+        self.lattice_changed = True
+        self.posed = False
+
     # -------------------------------------------------------------- lattices
     #: A drag in progress that reaches at most this many faces gets its lattices at once.
     SMALL_REACH = 64
@@ -352,13 +443,13 @@ class EditableMesh(EditableShape):
             moving = (self._faces_of(state.reached) if state.reached is not None
                       else np.arange(len(self.faces)))
             if len(moving) <= self.SMALL_REACH:
-                state = self.field.state(self.edits.drags, self.edits.mode, exact=True)
+                state = self.field.state(self.shown_drags, self.edits.mode, exact=True)
         if state.exact:
             self._set_lattice(state.key, state.lattice, np.zeros(0, np.int64))
             return
         # A drag moving: the faces at the vertices it moves show the vertex attributes until
         # it rests; the others keep the lattices of the stack below it.
-        base = self.field.state(self.edits.drags[:-1], self.edits.mode, exact=True)
+        base = self.field.state(self.shown_drags[:-1], self.edits.mode, exact=True)
         self._set_lattice(base.key, base.lattice, moving)
 
     def _set_lattice(self, key, lattice: Lattice, fallback: np.ndarray) -> None:
@@ -401,4 +492,4 @@ class EditableSphere(EditableShape):
         return self._sphere
 
     def apply(self, params) -> None:
-        self.lookup.set_edits(self.edits.drags, self.edits.mode)
+        self.lookup.set_edits(self.shown_drags, self.edits.mode)

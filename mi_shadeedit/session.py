@@ -21,7 +21,9 @@ from .cameras import Cameras
 from .editable import EditableMesh, EditableShape, EditableSphere
 from .edits import Drag, EditFile, Edits
 from .edits.evaluate import MODES
+from .edits.keys import Keys
 from .errors import ShadeEditError
+from .keyframes import KeyTable
 from .loading import load_dict, load_scene
 from .picking import cast, nearest_on_screen
 from .values import choice, mitsuba_message, number, point3, show, string
@@ -184,6 +186,9 @@ class Session:
         self._shape_named = shape is not None
         self._history: list[str] = []  # shape of each edit, oldest first (for undo)
         self._redo_history: list[str] = []
+        self._keys = KeyTable(self.shapes)
+        #: The frame whose keyed edits are on show (None: the edits' own values).
+        self.frame: float | None = None
         self._in_progress: DragInProgress | None = None
         self._fast = False  # a fast apply is on show (see settle)
         self.last_changed = False
@@ -293,9 +298,78 @@ class Session:
     def _push(self, shape: str, drag: Drag) -> None:
         for s in self.shapes.values():
             s.edits._redo.clear()
+        self._keys.edit_pushed(shape, len(self.shapes[shape].edits))
         self.shapes[shape].edits.push(drag)
         self._history.append(shape)
         self._redo_history.clear()
+        self._show(shape)
+
+    # ------------------------------------------------------------- keys
+    def keys(self, shape: str | None = None) -> dict[int, Keys]:
+        """The keys of ``shape``'s edits, by the edit's position in its stack (from 0)."""
+        return dict(self._keys.of(self.editable(shape).id))
+
+    def key(self, frame: int, edit: int = -1, shape: str | None = None, **values) -> Keys:
+        """Key parameters of one edit at ``frame`` (undoable like an edit).
+
+        ``edit``: its position in ``shape``'s stack (default: the newest); ``values``:
+        parameter=value, e.g. ``target=(x, y, z)``, ``radius=0.4``, ``factor=1.5`` (see
+        :func:`~mi_shadeedit.edits.keys.animatable`). Points are snapped onto the surface.
+        Keys already at ``frame`` are replaced. Returns the edit's keys.
+
+        Raises
+        ------
+        ShadeEditError
+            Naming the argument: no such edit, a parameter the edit's kind has not, a value
+            of the wrong kind or one the edit refuses, a frame that is not a whole number.
+        """
+        from .edits import snap_edits
+        from .edits.keys import _frame, animatable
+
+        frame = _frame(frame, "frame")
+        editable = self.editable(shape)
+        stack = editable.edits.drags
+        index = number(edit, "edit", lo=-len(stack), hi=len(stack) - 1, integer=True) \
+            if stack else None
+        if index is None:
+            raise ShadeEditError(f"shape {editable.id!r} has no edit to key")
+        index %= len(stack)
+        if not values:
+            raise ShadeEditError("key needs at least one parameter=value to key")
+        base = stack[index]
+        kinds = animatable(base)
+        checked = Keys.checked({k: [[frame, v]] for k, v in values.items()}, base)
+        keyed = dict(checked.values_at(frame))
+        points = {k: v for k, v in keyed.items() if kinds[k] == "point"}
+        if points:  # snapped as the edit's own points are
+            import dataclasses
+
+            snapped = snap_edits([dataclasses.replace(base, **points)], editable.surface,
+                                 numbered=False)[0]
+            keyed.update({k: getattr(snapped, k) for k in points})
+        keys = self._keys.of(editable.id).get(index, Keys()).with_key(frame, keyed, base)
+        self._keys.set(editable.id, index, keys, len(self._history))
+        self._show(editable.id)
+        return keys
+
+    def edits_at(self, frame: float, shape: str | None = None) -> list:
+        """``shape``'s edits at ``frame``: keyed parameters interpolated, points snapped."""
+        frame = number(frame, "frame")
+        editable = self.editable(shape)
+        keys = self._keys.of(editable.id)
+        return [keys[i].at(g, frame, editable.surface) if i in keys else g
+                for i, g in enumerate(editable.edits.drags)]
+
+    def show_frame(self, frame: float | None) -> None:
+        """Show the edits at ``frame`` (their keys interpolated); None: their own values."""
+        self.frame = None if frame is None else number(frame, "frame")
+        self._show(None)
+
+    def _show(self, shape: str | None) -> None:
+        """Set what each shape shows for the current frame, and apply."""
+        for editable in (self.shapes.values() if shape is None else [self.shapes[shape]]):
+            keyed = self.frame is not None and self._keys.of(editable.id)
+            editable.shown = self.edits_at(self.frame, editable.id) if keyed else None
         self.apply(shape)
 
     def drag(self, source, target, shape: str | None = None, **kernel_args) -> Drag:
@@ -365,36 +439,48 @@ class Session:
         return self.drag(a.point, b.point, shape=a.shape, **kernel_args)
 
     def undo(self) -> Drag | None:
-        """Remove the newest edit, whichever shape it was on (None if there is none)."""
+        """Take back the newest edit, whichever shape it was on, or the newest key action
+        (returns the edit it changed; None if there is nothing to undo)."""
+        if self._keys.newest_to_undo(len(self._history)):
+            shape, index = self._keys.undo()
+            self._show(shape)
+            return self.shapes[shape].edits.drags[index]
         if not self._history:
             return None
         shape = self._history.pop()
         g = self.shapes[shape].edits.undo()
         self._redo_history.append(shape)
-        self.apply(shape)
+        self._show(shape)
         return g
 
     def redo(self) -> Drag | None:
-        """Re-apply the last undone edit (None if there is none)."""
+        """Re-apply the last undone edit or key action (None if there is none)."""
+        if self._keys.newest_to_redo(len(self._history)):
+            shape, index = self._keys.redo()
+            self._show(shape)
+            return self.shapes[shape].edits.drags[index]
         if not self._redo_history:
             return None
         shape = self._redo_history.pop()
         g = self.shapes[shape].edits.redo()
         self._history.append(shape)
-        self.apply(shape)
+        self._show(shape)
         return g
 
     def edit_file(self) -> EditFile:
         """All edits, in the order they were made, with their shapes."""
         taken = {s: 0 for s in self.shapes}
-        entries = []
+        entries, keys = [], {}
         for shape in self._history:
             entries.append((shape, self.shapes[shape].edits.drags[taken[shape]]))
+            if self._keys.of(shape).get(taken[shape]):
+                keys[len(entries) - 1] = self._keys.of(shape)[taken[shape]]
             taken[shape] += 1
-        return EditFile(self.mode, entries)
+        return EditFile(self.mode, entries, keys=keys)
 
     def save_edits(self, path: str | os.PathLike) -> None:
-        """Write every shape's edits as one JSON edit file (version 2), atomically."""
+        """Write every shape's edits as one JSON edit file, atomically (version 2; version 3
+        when edits hold keys)."""
         self.edit_file().save(path)
 
     def load_edits(self, path: str | os.PathLike) -> None:
@@ -421,11 +507,16 @@ class Session:
                     [loaded.entries[i][1] for i in mine], numbers=[i + 1 for i in mine])
             except ShadeEditError as e:
                 raise ShadeEditError(f"{path}: {e}") from None
+        keys: dict[str, dict] = {s: {} for s in self.shapes}
+        for i, k in loaded.keys.items():
+            shape = history[i]
+            keys[shape][history[:i].count(shape)] = k
         self.mode = loaded.mode
         for shape, drags in stacks.items():
             self.shapes[shape].edits = Edits(drags, loaded.mode)
         self._history, self._redo_history = history, []
-        self.apply()
+        self._keys.replace_all(keys)
+        self._show(None)
 
     # ----------------------------------------------------------- cameras
     @property

@@ -8,6 +8,9 @@ Version 2::
                 "distance": "euclidean" | "geodesic"}]}
 
 Version 1 files have no ``shape``: their edits belong to the scene's one editable shape.
+Version 3 adds keyframes: an edit may hold ``"keys"``, its parameters' values at frames
+(:mod:`.keys`). A file is written as version 3 only when it holds keys, so that still edits
+stay readable by releases that know version 2.
 """
 
 from __future__ import annotations
@@ -21,9 +24,12 @@ from ..fileio import atomic_output
 from ..values import choice, file_path, one_line, read_json, string
 from .base import Edit, edit_from_dict
 from .evaluate import MODES
+from .keys import Keys
 
-EDIT_FILE_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+EDIT_FILE_VERSION = 3
+#: The version of a file without keys (readable by releases before keyframes).
+STILL_FILE_VERSION = 2
+READABLE_VERSIONS = (1, 2, 3)
 #: The most edits a file may hold: far beyond any made by hand (each costs a pass over the
 #: points it reaches, and a loop iteration per shading point on an analytic shape).
 MAX_EDITS = 10_000
@@ -31,11 +37,13 @@ MAX_EDITS = 10_000
 
 @dataclass
 class EditFile:
-    """The contents of an edit file: a mode and ``(shape id or None, edit)`` in order."""
+    """The contents of an edit file: a mode, ``(shape id or None, edit)`` in order, and the
+    keys of some edits (by their position in ``entries``)."""
 
     mode: str = "sequential"
     entries: list[tuple[str | None, Edit]] = field(default_factory=list)
     version: int = EDIT_FILE_VERSION
+    keys: dict[int, Keys] = field(default_factory=dict)
 
     @property
     def shapes(self) -> list[str | None]:
@@ -57,12 +65,16 @@ class EditFile:
 
     def to_dict(self) -> dict:
         edits = []
-        for shape, g in self.entries:
+        for i, (shape, g) in enumerate(self.entries):
             d = g.to_dict()
             if shape is not None:
                 d = {"type": d.pop("type"), "shape": shape, **d}
+            if self.keys.get(i):
+                d["keys"] = self.keys[i].to_dict()
             edits.append(d)
-        return {"version": EDIT_FILE_VERSION, "mode": self.mode, "edits": edits}
+        keyed = any(self.keys.get(i) for i in range(len(self.entries)))
+        return {"version": EDIT_FILE_VERSION if keyed else STILL_FILE_VERSION,
+                "mode": self.mode, "edits": edits}
 
     @classmethod
     def from_dict(cls, d) -> EditFile:
@@ -83,7 +95,7 @@ class EditFile:
         if len(edits) > MAX_EDITS:
             raise ShadeEditError(f"the file has {len(edits)} edits; at most {MAX_EDITS} are"
                                  " supported")
-        entries = []
+        entries, keys = [], {}
         for i, e in enumerate(edits):
             try:
                 shape = e.get("shape") if isinstance(e, dict) else None
@@ -91,10 +103,20 @@ class EditFile:
                     raise ShadeEditError("version 1 edits have no \"shape\" (use version 2)")
                 if shape is not None and not (isinstance(shape, str) and shape):
                     raise ShadeEditError(f"\"shape\" must be a shape id (a string), got {shape!r}")
-                entries.append((shape, edit_from_dict(e)))
+                tracks = None
+                if isinstance(e, dict) and "keys" in e:
+                    if version < 3:
+                        raise ShadeEditError(f"version {version} edits have no \"keys\""
+                                             " (keyframes need version 3)")
+                    e = dict(e)
+                    tracks = e.pop("keys")
+                edit = edit_from_dict(e)
+                entries.append((shape, edit))
+                if tracks is not None:
+                    keys[i] = Keys.checked(tracks, edit)
             except ShadeEditError as err:
                 raise ShadeEditError(f"edit {i + 1}: {err}") from None
-        return cls(mode, entries, version)
+        return cls(mode, entries, version, keys)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the file atomically (an existing file is replaced only on success).

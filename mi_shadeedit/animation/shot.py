@@ -1,0 +1,226 @@
+r"""A shot: a Session's scene frame by frame, with moving meshes, keyed edits and a camera path.
+
+At frame f, for every editable shape:
+
+1. the edits are those at f (:meth:`Session.edits_at`: keyed parameters interpolated);
+2. a shape with a mesh sequence takes pose f, and the edits' lookup, computed once on the
+   *rest* pose (the pose the edits were made on) and located there in surface coordinates,
+   is carried to pose f (:mod:`~mi_shadeedit.edits.carry`): a gather, no new lookup;
+3. the camera is placed by the path (the scene's own camera and film, moved).
+
+Each frame renders with seed ``seed + f`` (modulo 2^32): a frame renders the same, bit for
+bit, whichever process renders it and whatever was rendered before it. Frame to frame only
+values change (positions, attributes, tables, the camera): no kernel is compiled again.
+
+Examples
+--------
+>>> session = se.Session("figure.xml")            # the scene's mesh: the rest pose
+>>> session.edit(...)                              # edits made at rest
+>>> shot = Shot(session, MeshSequence.from_pattern("frames/body_####.ply"),
+...             camera=CameraPath.turntable(90))
+>>> image = shot.render(12, spp=64)
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import mitsuba as mi
+import numpy as np
+
+from ..editable import EditableMesh, _normalize, _transform
+from ..edits.carry import Located, locate
+from ..errors import ShadeEditError
+from ..values import number, show
+from .camera import CameraPath
+from .sequence import MeshSequence
+
+__all__ = ["Shot", "frame_seed"]
+
+#: Rest poses further than this (relative to the mesh's size) from the scene's mesh are
+#: another mesh: the edits were made on the scene's.
+REST_TOLERANCE = 1e-5
+#: Located lookups kept per shape (a keyed edit has one per distinct frame value).
+LOCATED_CACHE = 8
+
+
+def frame_seed(seed: int, frame: int) -> int:
+    """The sample seed of one frame of a shot rendered with ``seed``."""
+    return (int(seed) + int(frame)) % 2**32
+
+
+class Shot:
+    """Frames of a Session's scene (see the module notes).
+
+    Parameters
+    ----------
+    session
+        The scene and its edits, made on the rest pose of each moving mesh.
+    meshes
+        A :class:`MeshSequence` for the default shape, or ``{shape id: MeshSequence}``;
+        None: nothing moves.
+    frames
+        The shot's frame numbers (default: the sequences' frames; without sequences,
+        frame 0 only).
+    camera
+        A :class:`CameraPath` (default: the scene's camera).
+    rest
+        The frame whose pose is the scene's mesh (default: each sequence's first frame).
+
+    Raises
+    ------
+    ShadeEditError
+        Naming the argument: a sequence for a shape that is not an editable mesh, one with
+        another vertex count or other triangles than the scene's mesh, a rest pose that is
+        not the scene's mesh, frames outside a sequence.
+    """
+
+    def __init__(self, session, meshes=None, frames=None, camera: CameraPath | None = None,
+                 rest: int | None = None):
+        self.session = session
+        if isinstance(meshes, MeshSequence):
+            meshes = {session.editable().id: meshes}
+        if meshes is None:
+            meshes = {}
+        if not isinstance(meshes, dict):
+            raise ShadeEditError(f"meshes must be a MeshSequence or {{shape id: MeshSequence}},"
+                                 f" got {show(meshes)}")
+        self.meshes: dict[str, MeshSequence] = {}
+        for shape, seq in meshes.items():
+            editable = session.editable(shape)
+            if not isinstance(seq, MeshSequence):
+                raise ShadeEditError(f"meshes[{shape!r}] must be a MeshSequence, got {show(seq)}")
+            if not isinstance(editable, EditableMesh):
+                raise ShadeEditError(f"shape {shape!r} is not a mesh: it cannot take a mesh"
+                                     " sequence")
+            self.meshes[editable.id] = seq
+        self.frames = self._check_frames(frames)
+        self.camera = CameraPath.still() if camera is None else camera
+        if not isinstance(self.camera, CameraPath):
+            raise ShadeEditError(f"camera must be a CameraPath, got {show(camera)}")
+        self._rest = {}
+        for shape, seq in self.meshes.items():
+            self._rest[shape] = self._check_rest(session.shapes[shape], seq, rest)
+        self._located: dict[str, OrderedDict] = {s: OrderedDict() for s in self.meshes}
+        sensor = session.sensor
+        self._sensor_params = mi.traverse(sensor)
+        self._base = np.array(sensor.world_transform().matrix, np.float64).reshape(4, 4)
+        self._center = session.center() if session.default_shape is not None else None
+        self.frame: int | None = None
+
+    # ------------------------------------------------------------ checks
+    def _check_frames(self, frames) -> list[int]:
+        if frames is None:
+            if not self.meshes:
+                return [0]
+            common = set.intersection(*(set(s.frames) for s in self.meshes.values()))
+            return sorted(common)
+        try:
+            out = [f for f in frames]
+        except TypeError:
+            raise ShadeEditError(f"frames must be frame numbers (e.g. range(0, 20)), got"
+                                 f" {show(frames)}") from None
+        if not out:
+            raise ShadeEditError("frames is empty: give at least one frame")
+        for f in out:
+            if isinstance(f, bool) or not isinstance(f, int | np.integer):
+                raise ShadeEditError(f"frames must be whole numbers, got {show(f)}")
+        for shape, seq in self.meshes.items():
+            missing = sorted(set(out) - set(seq.frames))
+            if missing:
+                raise ShadeEditError(
+                    f"frame {missing[0]} is outside the mesh sequence of {shape!r} (frames"
+                    f" {seq.frames[0]}..{seq.frames[-1]})")
+        return [int(f) for f in out]
+
+    @staticmethod
+    def _check_rest(editable: EditableMesh, seq: MeshSequence, rest) -> int:
+        rest = seq.frames[0] if rest is None else rest
+        if seq.vertex_count != len(editable.rest) or not np.array_equal(seq.faces,
+                                                                         editable.faces):
+            raise ShadeEditError(
+                f"the mesh sequence of {editable.id!r} ({seq.vertex_count} vertices,"
+                f" {len(seq.faces)} triangles) is not the scene's mesh ({len(editable.rest)}"
+                f" vertices, {len(editable.faces)} triangles): every frame needs its topology")
+        p = seq.positions(rest)
+        size = float(np.ptp(editable.rest, axis=0).max()) or 1.0
+        off = float(np.abs(p - editable.rest).max())
+        if off > REST_TOLERANCE * size:
+            raise ShadeEditError(
+                f"{seq.name(rest)} (the rest pose) is not the scene's mesh {editable.id!r}:"
+                f" vertices differ by up to {off:.3g} (the scene's mesh must be the pose the"
+                " edits are made on; name it with rest=)")
+        return rest
+
+    # ------------------------------------------------------------ frames
+    def _located_for(self, shape: str, drags) -> Located:
+        editable = self.session.shapes[shape]
+        key = (editable.edits.mode, *drags)
+        cache = self._located[shape]
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+        state = editable.field.state(list(drags), editable.edits.mode, exact=True)
+        surface = editable.surface
+        if not hasattr(surface, "faces"):  # a mesh edited as the sphere it samples
+            from ..geometry.mesh import MeshSurface
+
+            surface = MeshSurface(editable.rest, editable.faces, editable.rest_normals)
+        cache[key] = located = locate(surface, editable.rest, state.p, state.n, state.lattice)
+        if len(cache) > LOCATED_CACHE:
+            cache.popitem(last=False)
+        return located
+
+    def show(self, frame: int) -> None:
+        """Put the scene in the state of ``frame``: poses, edits and camera."""
+        if isinstance(frame, bool) or not isinstance(frame, int | np.integer):
+            raise ShadeEditError(f"frame must be a whole number, got {show(frame)}")
+        frame = int(frame)
+        if frame not in self.frames:
+            raise ShadeEditError(f"frame {frame} is not in the shot (frames"
+                                 f" {self.frames[0]}..{self.frames[-1]})")
+        session, params = self.session, self.session.params
+        session.frame = frame
+        for shape, editable in session.shapes.items():
+            keyed = bool(session.keys(shape))
+            drags = session.edits_at(frame, shape) if keyed else list(editable.edits.drags)
+            editable.shown = drags if keyed else None
+            seq = self.meshes.get(shape)
+            if seq is None:
+                editable.apply(params)
+                continue
+            p_obj, n_obj = seq.pose(frame)
+            world = _transform(editable.to_world, p_obj)
+            if n_obj is None:
+                normals = editable.pose_normals(params, world)
+            else:
+                normals = _normalize(n_obj @ editable._normal_to_world)
+            editable.show_pose(params, world, normals, self._located_for(shape, drags),
+                               write_positions=n_obj is not None)
+        session._write_lattices()
+        m = self.camera.to_world(frame, self.frames, self._base, self._center)
+        if m is not None:
+            self._sensor_params["to_world"] = mi.ScalarTransform4f(m.astype(np.float32))
+            self._sensor_params.update()
+        params.update()
+        self.frame = frame
+
+    def render(self, frame: int, spp: int | None = None, seed: int = 0) -> np.ndarray:
+        """Frame ``frame`` as an ``(H, W, 3)`` float32 image (seed ``seed + frame``)."""
+        seed = number(seed, "seed", lo=0, hi=2**32 - 1, integer=True)
+        self.show(frame)
+        return self.session.render(spp=spp, seed=frame_seed(seed, frame))
+
+    def close(self) -> None:
+        """Back to the scene as the session had it: rest poses, the edits' own values, the
+        scene's camera."""
+        self._sensor_params["to_world"] = mi.ScalarTransform4f(self._base.astype(np.float32))
+        self._sensor_params.update()
+        self.session.show_frame(None)
+        self.frame = None
+
+    def __enter__(self) -> Shot:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,91 @@
+"""A shot described by files and numbers: what a worker process needs to build it again.
+
+A :class:`ShotSpec` is plain data (picklable, printable): the scene file, its parameters,
+the edit file, the mesh sequences' patterns, the frames and the camera path. Every process
+that renders frames of the shot (the local one, or each worker of a cluster) builds the same
+:class:`~.shot.Shot` from it once, and renders any frame the same, bit for bit.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+from ..errors import ShadeEditError
+from .camera import CameraPath
+from .sequence import MeshSequence
+from .shot import Shot
+
+__all__ = ["ShotSpec"]
+
+
+@dataclass(frozen=True)
+class ShotSpec:
+    """A shot as files and values (see the module notes).
+
+    Attributes
+    ----------
+    scene
+        The scene XML (a path, or a bundled scene's name).
+    scene_params
+        ``(name, value)`` pairs: the scene's ``<default>`` parameters (``-D``), ``width``
+        and ``height``.
+    variant
+        Mitsuba variant (None: the active one, else ``llvm_ad_rgb``).
+    edits
+        An edit file (None: no edits).
+    meshes
+        ``(shape id or None, pattern)`` pairs: each moving mesh's files (None: the default
+        shape).
+    frames
+        The shot's frames (None: the sequences').
+    orbit
+        A turntable's degrees over the shot (None: no turntable).
+    camera
+        A camera path file (None: the scene's camera, or the turntable).
+    rest
+        The frame whose pose is the scene's mesh (None: each sequence's first).
+    """
+
+    scene: str
+    scene_params: tuple = ()
+    variant: str | None = None
+    edits: str | None = None
+    meshes: tuple = ()
+    frames: tuple | None = None
+    orbit: float | None = None
+    camera: str | None = None
+    rest: int | None = None
+    _absolute: bool = field(default=False, repr=False)
+
+    def absolute(self) -> ShotSpec:
+        """The same spec with every file path absolute (for processes in other folders)."""
+        def a(p):
+            return None if p is None else os.path.abspath(p) if os.path.exists(p) else p
+
+        return ShotSpec(a(self.scene), self.scene_params, self.variant, a(self.edits),
+                        tuple((s, os.path.abspath(p)) for s, p in self.meshes), self.frames,
+                        self.orbit, a(self.camera), self.rest, True)
+
+    def camera_path(self) -> CameraPath:
+        if self.camera is not None and self.orbit is not None:
+            raise ShadeEditError("give a turntable (--orbit) or a camera path (--camera), not"
+                                 " both")
+        if self.camera is not None:
+            return CameraPath.load(self.camera)
+        if self.orbit is not None:
+            return CameraPath.turntable(self.orbit)
+        return CameraPath.still()
+
+    def build(self) -> Shot:
+        """The shot: the scene loaded, its edits, its sequences read and checked."""
+        from ..session import Session
+
+        session = Session(self.scene, variant=self.variant, **dict(self.scene_params))
+        if self.edits is not None:
+            session.load_edits(self.edits)
+        meshes = {}
+        for shape, pattern in self.meshes:
+            meshes[session.editable(shape).id] = MeshSequence.from_pattern(pattern)
+        frames = None if self.frames is None else list(self.frames)
+        return Shot(session, meshes or None, frames, self.camera_path(), self.rest)

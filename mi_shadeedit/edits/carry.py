@@ -1,0 +1,140 @@
+r"""A lookup carried to another pose of the same mesh: surface coordinates, then a gather.
+
+An edit is made on one pose of a mesh (the *rest* pose). Its lookup L(X) is a point of that
+surface; in surface coordinates it is a triangle t and barycentrics :math:`\beta` there, and
+those name the same place of the body in every pose of a mesh with the same triangles. In
+pose k the looked-up position and normal are therefore
+
+.. math:: L_k(X) = \sum_i \beta_i V^k_{t_i}, \qquad
+          n_k(X) = \frac{\sum_i \beta_i N^k_{t_i}}{\lVert \sum_i \beta_i N^k_{t_i} \rVert}
+
+with :math:`V^k, N^k` pose k's vertex positions and (Mitsuba's) vertex normals: the normal
+stored at the looked-up place, as the paper defines it, in that pose. Locating L once
+(:func:`locate`: one closest-point query at the rest pose) makes every pose a gather
+(:func:`carry`): no new lookup, no edit evaluated again.
+
+Where the normal the rest pose looked up is not the blend of its triangle's normals (a lookup
+point on a crease of split normals, where the point is shared by triangles that shade
+differently), the stored normal is turned with its triangle instead (the rotation taking the
+triangle's rest frame to its frame in pose k).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import SurfacePoints
+from .lattice import Lattice
+
+__all__ = ["Located", "carry", "locate"]
+
+#: Looked-up normals further than this (chord length) from the blend of their triangle's
+#: normals are turned with the triangle rather than blended again.
+NORMAL_MATCH = 1e-4
+
+
+@dataclass(eq=False)
+class Located:
+    """One stack's lookup in surface coordinates of the rest pose.
+
+    Attributes
+    ----------
+    moved
+        ``(V,)`` vertices whose lookup is not the vertex itself (the others show their own
+        position and normal in every pose, bit for bit).
+    vertex
+        The moved vertices' lookup points (triangle and barycentrics).
+    vertex_turned
+        ``(M,)`` which of them keep their rest normal turned with the triangle, and
+        ``vertex_normal`` ``(M, 3)`` that rest normal (object space).
+    lattice
+        The stack's sample lattices at rest (their faces, resolutions and offsets are kept).
+    sample, sample_turned, sample_normal
+        The same for every lattice sample.
+    """
+
+    moved: np.ndarray
+    vertex: SurfacePoints
+    vertex_turned: np.ndarray
+    vertex_normal: np.ndarray
+    lattice: Lattice
+    sample: SurfacePoints
+    sample_turned: np.ndarray
+    sample_normal: np.ndarray
+
+
+def _on_surface(surface, p: np.ndarray, n: np.ndarray):
+    """Triangle and barycentrics of surface points p, and which normals n must be turned."""
+    points = surface.project(p)
+    if len(p) == 0:
+        return points, np.zeros(0, bool)
+    blend = surface.normal(points)
+    turned = np.linalg.norm(blend - n, axis=1) > NORMAL_MATCH
+    return points, turned
+
+
+def locate(surface, rest: np.ndarray, p: np.ndarray, n: np.ndarray,
+           lattice: Lattice) -> Located:
+    """Locate one stack's lookup on the rest pose's ``surface`` (a mesh surface).
+
+    ``rest``: ``(V, 3)`` the vertices X; ``p``, ``n``: the stack's looked-up positions and
+    normals at them (object space); ``lattice``: its sample lattices.
+    """
+    moved = np.any(p != rest, axis=1) | np.any(n != surface.normals, axis=1)
+    vertex, v_turned = _on_surface(surface, p[moved], n[moved])
+    sample, s_turned = _on_surface(surface, lattice.p, lattice.n)
+    return Located(moved, vertex, v_turned, n[moved][v_turned], lattice, sample, s_turned,
+                   lattice.n[s_turned])
+
+
+def _frames(corners: np.ndarray) -> np.ndarray:
+    """``(N, 3, 3)`` orthonormal frames of triangles ``(N, 3 corners, 3)``: rows e1, e2, n."""
+    e1 = corners[:, 1] - corners[:, 0]
+    n = np.cross(e1, corners[:, 2] - corners[:, 0])
+    e1 = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    return np.stack([e1, np.cross(n, e1), n], 1)
+
+
+def _gather(faces: np.ndarray, points: SurfacePoints, turned: np.ndarray, rest_normal,
+            rest: np.ndarray, positions: np.ndarray, normals: np.ndarray):
+    corners = np.take(faces, points.face, axis=0)  # (N, 3)
+    b = points.bary
+    p = sum(b[:, k, None] * np.take(positions, corners[:, k], axis=0) for k in range(3))
+    blend = sum(b[:, k, None] * np.take(normals, corners[:, k], axis=0) for k in range(3))
+    length = np.sqrt(np.einsum("ij,ij->i", blend, blend))[:, None]
+    n = blend / np.where(length > 0, length, 1)
+    if turned.any():
+        c = corners[turned]
+        # R = F_k^T F_0 takes rest frame axes to pose k's: n_k = R n_0.
+        f0, fk = _frames(rest[c]), _frames(positions[c])
+        n[turned] = np.einsum("nji,njk,nk->ni", fk, f0, rest_normal)
+    return p, n
+
+
+def carry(located: Located, faces: np.ndarray, rest: np.ndarray, positions: np.ndarray,
+          normals: np.ndarray, normal_matrix: np.ndarray | None = None):
+    """The located lookup in another pose, at the moved vertices and the lattice samples.
+
+    ``faces``: the mesh's triangles (the same in every pose); ``rest``: the rest pose's
+    vertices; ``positions``, ``normals``: ``(V, 3)`` the pose's vertices and unit vertex
+    normals, all in one space (object or world: a barycentric blend commutes with an affine
+    map); ``normal_matrix``: maps the located object-space normals into that space
+    (``n @ normal_matrix``; None: object space).
+
+    Returns ``(p, n)`` at the moved vertices (``located.moved``) and ``(p, n)`` at the
+    lattice samples, in that space; unmoved vertices keep the pose's own values.
+    """
+    def rest_normals(n):
+        if normal_matrix is None or not len(n):
+            return n
+        n = n @ normal_matrix
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+    vp, vn = _gather(faces, located.vertex, located.vertex_turned,
+                     rest_normals(located.vertex_normal), rest, positions, normals)
+    sp, sn = _gather(faces, located.sample, located.sample_turned,
+                     rest_normals(located.sample_normal), rest, positions, normals)
+    return vp, vn, sp, sn
