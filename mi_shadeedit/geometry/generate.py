@@ -1,4 +1,4 @@
-r"""Test meshes made in code: torus, torus knot, icospheres, and writers for OBJ.
+r"""Test meshes made in code: torus, torus knot, icospheres, a waving figure, and writers.
 
 Every generator returns ``(positions, faces, normals)``: ``(V, 3)`` float64 positions,
 ``(F, 3)`` int64 triangles wound counter-clockwise seen from outside (so the signed volume is
@@ -12,6 +12,11 @@ Write one for a scene with::
 
 (``.ply`` through :func:`~mi_shadeedit.geometry.meshio.write_ply`, ``.obj`` through
 :func:`write_obj`; ``key=value`` are the generator's keyword arguments, e.g. ``minor=0.3``).
+
+For animation there is :func:`waving_figure`, a deforming character: ``(frames, V, 3)``
+positions of one watertight mesh whose arm waves by linear-blend skinning, with the same
+faces in every frame. It is not in ``GENERATORS`` (those make one frame); write its frames
+with :func:`write_sequence`.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import ast
 import math
 import os
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -33,7 +39,9 @@ __all__ = [
     "icosphere",
     "lumpy_sphere",
     "two_parts",
+    "waving_figure",
     "write_obj",
+    "write_sequence",
     "GENERATORS",
 ]
 
@@ -282,6 +290,154 @@ def two_parts(
     return positions, all_faces, normals
 
 
+def _sphere_exit(origin: np.ndarray, d: np.ndarray, centre: np.ndarray, r: float) -> np.ndarray:
+    """Largest t with ``|origin + t d - centre| = r`` for unit rows ``d``; -inf on a miss."""
+    oc = origin - centre
+    b = d @ oc
+    disc = b * b - (oc @ oc - r * r)
+    return np.where(disc >= 0, -b + np.sqrt(np.maximum(disc, 0.0)), -np.inf)
+
+
+def _capsule_exit(
+    origin: np.ndarray, d: np.ndarray, a: np.ndarray, b: np.ndarray, r: float
+) -> np.ndarray:
+    """Where rays from ``origin`` (inside the capsule) along unit rows ``d`` leave it.
+
+    The capsule (points within ``r`` of the segment ab) is the union of its two end balls and
+    the finite cylinder, so the exit is the largest of their exits; the cylinder's counts only
+    where its exit point lies over the segment (elsewhere the ray leaves through a ball).
+    """
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    u = axis / length
+    t = np.maximum(_sphere_exit(origin, d, a, r), _sphere_exit(origin, d, b, r))
+    oa = origin - a
+    d_perp = d - np.outer(d @ u, u)
+    o_perp = oa - (oa @ u) * u
+    qa = np.einsum("ij,ij->i", d_perp, d_perp)
+    qb = d_perp @ o_perp
+    qc = o_perp @ o_perp - r * r  # <= 0: the origin is inside the infinite cylinder
+    valid = qa > 1e-12  # rays along the axis leave through a ball
+    t_cyl = (-qb + np.sqrt(np.maximum(qb * qb - qa * qc, 0.0))) / np.where(valid, qa, 1.0)
+    s = oa @ u + t_cyl * (d @ u)
+    return np.maximum(t, np.where(valid & (s >= 0) & (s <= length), t_cyl, -np.inf))
+
+
+# The waving figure's rest pose (T-pose): a body capsule along z and an arm capsule along +x
+# that starts inside the body, so that both contain _FIGURE_CENTRE and their union is
+# star-shaped from it.
+_FIGURE_BODY = (np.array([0.0, 0.0, -0.52]), np.array([0.0, 0.0, 0.52]), 0.28)
+_FIGURE_ARM = (np.array([0.14, 0.0, 0.38]), np.array([0.78, 0.0, 0.38]), 0.12)
+_FIGURE_CENTRE = np.array([0.14, 0.0, 0.38])
+_FIGURE_SHOULDER = np.array([0.28, 0.0, 0.38])  # the pivot: where the arm's axis leaves the body
+_FIGURE_BLEND = (0.02, 0.26)  # the skinning weight's ramp along the arm, from the shoulder
+
+
+def _figure_radius(d: np.ndarray) -> np.ndarray:
+    """Distance from the figure's centre to its surface along unit rows ``d``.
+
+    A soft maximum (a 6-norm) of the two capsules' exits: a small smooth fillet at the armpit
+    instead of a crease, and still one surface point per direction.
+    """
+    t_body = _capsule_exit(_FIGURE_CENTRE, d, *_FIGURE_BODY)
+    t_arm = _capsule_exit(_FIGURE_CENTRE, d, *_FIGURE_ARM)
+    return (t_body**6 + t_arm**6) ** (1.0 / 6.0)
+
+
+def _waving_figure_rig(subdivisions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rest pose of :func:`waving_figure`: ``(positions, faces, skinning weights)``.
+
+    Each icosphere vertex is a direction from the figure's centre, placed where that ray
+    leaves the body-and-arm union. The directions are first pulled towards the arm (polar
+    angle ``a -> a - 0.5 sin a`` from +x, so the thin arm gets about a third of the vertices)
+    and then relaxed for 20 steps towards their neighbours' mean on the surface, which evens
+    out the edge lengths (the feet, far from the centre, are otherwise coarse; the bare
+    icosahedron is not relaxed). While every spherical triangle of directions keeps its
+    orientation, the mesh is an embedding.
+    """
+    d, faces, _ = icosphere(subdivisions)
+    x = np.array([1.0, 0.0, 0.0])
+    cos_a = np.clip(d[:, 0], -1.0, 1.0)
+    side = d - cos_a[:, None] * x
+    side_len = np.linalg.norm(side, axis=1, keepdims=True)
+    side = np.divide(side, side_len, out=np.zeros_like(side), where=side_len > 1e-12)
+    a = np.arccos(cos_a)
+    a -= 0.5 * np.sin(a)
+    d = np.cos(a)[:, None] * x + np.sin(a)[:, None] * side
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    degree = np.bincount(edges.ravel(), minlength=len(d)).astype(np.float64)
+    for _ in range(20 if subdivisions > 0 else 0):  # the 12 corners alone drift together
+        p = _figure_radius(d)[:, None] * d
+        mean = np.zeros_like(p)
+        np.add.at(mean, edges[:, 0], p[edges[:, 1]])
+        np.add.at(mean, edges[:, 1], p[edges[:, 0]])
+        mean /= degree[:, None]
+        d += 0.5 * (mean / np.linalg.norm(mean, axis=1, keepdims=True) - d)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+    positions = _FIGURE_CENTRE + _figure_radius(d)[:, None] * d
+    # Smoothstep along the arm's axis from the shoulder: 0 on the whole body.
+    u0, u1 = _FIGURE_BLEND
+    u = np.clip(((positions - _FIGURE_SHOULDER) @ x - u0) / (u1 - u0), 0.0, 1.0)
+    return positions, faces, u * u * (3.0 - 2.0 * u)
+
+
+def waving_figure(
+    frames: int = 20, subdivisions: int = 3, wave: float = 50.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""A figure waving its arm: ``frames`` poses of one watertight mesh, for animation tests.
+
+    A body capsule 1.6 tall along z (radius 0.28, centred at the origin) with an arm capsule
+    (radius 0.12) along +x from a shoulder at height 0.38, reaching x = 0.9 in the rest pose;
+    the two are joined by a small smooth fillet into one closed genus-0 surface, built from
+    ``icosphere(subdivisions)`` (``10 * 4^s + 2`` vertices: 642 for s = 3, 2562 for s = 4).
+    Frame k is linear-blend skinning of the rest pose X (frame 0):
+
+    .. math:: x_k = (1 - w) X + w (R(\theta_k)(X - S) + S), \quad
+              \theta_k = \mathrm{radians}(\mathit{wave}) \sin(2 \pi k / \mathit{frames})
+
+    with S the shoulder, R a rotation about -y (a positive angle raises the arm) and w the
+    smoothstep of the distance along the arm from S over [0.02, 0.26]: 0 on the whole body,
+    which stays bitwise fixed, and 1 on the outer arm, which turns rigidly. At frame
+    ``frames / 4`` the arm is up by ``wave`` degrees, at ``3 frames / 4`` down, close to the
+    body's side. For ``|wave| <= 60`` no frame self-intersects (checked for s <= 5; at 90 the
+    arm goes into the body) and every frame is wound counter-clockwise seen from outside.
+
+    Returns
+    -------
+    positions : (frames, V, 3) float64
+    faces : (F, 3) int64, the same for every frame
+    rest_normals : (V, 3) float64, the area-weighted vertex normals of frame 0
+    """
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+        raise ShadeEditError(f"waving_figure needs an integer frames >= 1, got {frames!r}")
+    if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)):
+        raise ShadeEditError(f"waving_figure needs an integer subdivisions, got {subdivisions!r}")
+    if not 0 <= subdivisions <= 6:
+        raise ShadeEditError(f"waving_figure needs 0 <= subdivisions <= 6, got {subdivisions}")
+    try:
+        wave = float(wave)
+    except (TypeError, ValueError):
+        raise ShadeEditError(f"waving_figure needs a number for wave, got {wave!r}") from None
+    if not math.isfinite(wave):
+        raise ShadeEditError(f"waving_figure needs a finite wave, got {wave}")
+    rest, faces, w = _waving_figure_rig(int(subdivisions))
+    moving = w > 0
+    arm, w_arm = rest[moving] - _FIGURE_SHOULDER, w[moving, None]
+    positions = np.repeat(rest[None], int(frames), axis=0)
+    for k in range(1, int(frames)):
+        theta = math.radians(wave) * math.sin(2.0 * math.pi * k / frames)
+        if theta == 0.0:
+            continue  # exactly the rest pose (the blend would round (X - S) + S)
+        c, s = math.cos(theta), math.sin(theta)
+        rot = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+        # Only the arm is written: the body's vertices stay the rest pose's, bit for bit.
+        positions[k, moving] = (1.0 - w_arm) * rest[moving] + w_arm * (
+            arm @ rot.T + _FIGURE_SHOULDER
+        )
+    return positions, faces, area_weighted_normals(rest, faces)
+
+
 def write_obj(
     path: str | os.PathLike,
     positions: np.ndarray,
@@ -313,6 +469,30 @@ def write_obj(
     lines += [fmt.format(a, b, c) for a, b, c in faces]
     with open(path, "w", encoding="ascii") as f:
         f.write("\n".join(lines) + "\n")
+
+
+def write_sequence(
+    folder: str | os.PathLike,
+    positions: np.ndarray,
+    faces: np.ndarray,
+    pattern: str = "frame_{frame:04d}.ply",
+) -> list[Path]:
+    """Write each of the ``(frames, V, 3)`` ``positions`` as a PLY in ``folder`` (made if missing).
+
+    File k is named ``pattern.format(frame=k)``. No normals are stored, so Mitsuba computes
+    its own smooth normals for each frame. Returns the paths, in frame order.
+    """
+    positions = np.asarray(positions, np.float64)
+    if positions.ndim != 3 or positions.shape[2] != 3:
+        raise ShadeEditError(f"write_sequence needs (frames, V, 3) positions: {positions.shape}")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / pattern.format(frame=k) for k in range(len(positions))]
+    if len(set(paths)) != len(paths):
+        raise ShadeEditError(f"write_sequence: pattern {pattern!r} gives the same name twice")
+    for path, frame in zip(paths, positions, strict=True):
+        write_ply(path, frame, faces)
+    return paths
 
 
 GENERATORS = {
