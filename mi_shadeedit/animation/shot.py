@@ -29,7 +29,7 @@ import mitsuba as mi
 import numpy as np
 
 from ..editable import EditableMesh, _normalize, _transform
-from ..edits.carry import Located, locate
+from ..edits.carry import Located, locate, refine_for_poses
 from ..errors import ShadeEditError
 from ..values import number, show
 from .camera import CameraPath
@@ -42,6 +42,8 @@ __all__ = ["Shot", "frame_seed"]
 REST_TOLERANCE = 1e-5
 #: Located lookups kept per shape (a keyed edit has one per distinct frame value).
 LOCATED_CACHE = 8
+#: Poses a lookup's sample lattices are checked in (spread over the shot).
+PROBE_POSES = 24
 
 
 def frame_seed(seed: int, frame: int) -> int:
@@ -102,6 +104,7 @@ class Shot:
         for shape, seq in self.meshes.items():
             self._rest[shape] = self._check_rest(session.shapes[shape], seq, rest)
         self._located: dict[str, OrderedDict] = {s: OrderedDict() for s in self.meshes}
+        self._probe: dict[str, list] = {}
         sensor = session.sensor
         self._sensor_params = mi.traverse(sensor)
         self._base = np.array(sensor.world_transform().matrix, np.float64).reshape(4, 4)
@@ -160,16 +163,47 @@ class Shot:
         if key in cache:
             cache.move_to_end(key)
             return cache[key]
-        state = editable.field.state(list(drags), editable.edits.mode, exact=True)
+        mode = editable.edits.mode
+        state = editable.field.state(list(drags), mode, exact=True)
         surface = editable.surface
         if not hasattr(surface, "faces"):  # a mesh edited as the sphere it samples
             from ..geometry.mesh import MeshSurface
 
             surface = MeshSurface(editable.rest, editable.faces, editable.rest_normals)
-        cache[key] = located = locate(surface, editable.rest, state.p, state.n, state.lattice)
+        lattice = state.lattice
+        if drags:
+            # Finer samples where the mesh bends (see refine_for_poses).
+            moved = (np.any(state.p != editable.rest, axis=1)
+                     | np.any(state.n != surface.normals, axis=1))
+            check = np.union1d(np.flatnonzero(moved[editable.faces].any(axis=1)),
+                               state.lattice.faces)
+            lattice = refine_for_poses(surface, editable.surface, drags, mode, state.p,
+                                       state.n, editable.faces, check, self._poses(shape))
+        cache[key] = located = locate(surface, editable.rest, state.p, state.n, lattice)
         if len(cache) > LOCATED_CACHE:
             cache.popitem(last=False)
         return located
+
+    def _poses(self, shape: str) -> list:
+        """Poses the lattices are checked in: up to :data:`PROBE_POSES` of the shot's frames,
+        spread over it (object space, with Mitsuba's vertex normals)."""
+        if shape not in self._probe:
+            from ..editable import seam_welded_normals
+            from ..geometry.topology import angle_weighted_normals
+
+            editable, seq = self.session.shapes[shape], self.meshes[shape]
+            pick = np.unique(np.linspace(0, len(self.frames) - 1,
+                                         min(PROBE_POSES, len(self.frames))).round())
+            poses = []
+            for i in pick.astype(int):
+                p, n = seq.pose(self.frames[i])
+                if n is None:
+                    n = angle_weighted_normals(p, editable.faces)
+                    if editable.welds_seams:
+                        n = seam_welded_normals(p, editable.faces, n)
+                poses.append((p, _normalize(np.asarray(n, np.float64))))
+            self._probe[shape] = poses
+        return self._probe[shape]
 
     def show(self, frame: int) -> None:
         """Put the scene in the state of ``frame``: poses, edits and camera."""

@@ -28,7 +28,7 @@ import numpy as np
 from ..geometry import SurfacePoints
 from .lattice import Lattice
 
-__all__ = ["Located", "carry", "locate"]
+__all__ = ["Located", "carry", "locate", "refine_for_poses"]
 
 #: Looked-up normals further than this (chord length) from the blend of their triangle's
 #: normals are turned with the triangle rather than blended again.
@@ -138,3 +138,62 @@ def carry(located: Located, faces: np.ndarray, rest: np.ndarray, positions: np.n
     sp, sn = _gather(faces, located.sample, located.sample_turned,
                      rest_normals(located.sample_normal), rest, positions, normals)
     return vp, vn, sp, sn
+
+
+def refine_for_poses(located_on, surface, drags, mode: str, p: np.ndarray, n: np.ndarray,
+                     faces: np.ndarray, check: np.ndarray, poses) -> Lattice:
+    """Sample lattices exact to the lattices' tolerance at the rest pose *and* in ``poses``.
+
+    A lattice refined at the rest pose interpolates the carried lookup well where the
+    mesh moves rigidly; where it bends (a shoulder), the carried lookup of a sub-triangle
+    bends with it and needs finer samples. The faces ``check`` are refined by
+    :func:`~.lattice.refine` until the renderer's interpolation is within tolerance at the
+    rest pose and, carried, in every pose.
+
+    Parameters
+    ----------
+    located_on
+        The rest pose's mesh surface (closest points, normals: where samples are located).
+    surface
+        The surface the edits are evaluated on (the mesh's, or the sphere it samples).
+    drags, mode
+        The stack; ``p``, ``n``: its lookup at the vertices (object space).
+    faces
+        ``(F, 3)`` the mesh's triangles; ``check``: the faces the stack may change.
+    poses
+        ``[(positions (V, 3), unit normals (V, 3))]`` object space.
+    """
+    from .evaluate import lookup
+    from .lattice import interpolation_error, refine
+
+    rest = located_on.positions
+    corners = faces[check]
+    c = rest[corners]
+    edge = np.max([np.linalg.norm(c[:, a] - c[:, b], axis=1)
+                   for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
+
+    def evaluate(face, bary):
+        x = np.einsum("ij,ijk->ik", bary, rest[faces[face]])
+        if getattr(surface, "can_fold", False):
+            looked = lookup(list(drags), SurfacePoints(x, face.copy(), bary.copy()), surface,
+                            mode)
+        else:  # a mesh edited as its sphere: the lookup is on the sphere
+            looked = lookup(list(drags), SurfacePoints(surface.project(x).p), surface, mode)
+        return looked.p, surface.normal(looked)
+
+    def error(f_act, res, sp, sn, tp, tn, edge_act, tol_p):
+        err = interpolation_error(f_act, res, sp, sn, tp, tn, edge_act, tol_p)
+        k, s, t = sp.shape[0], sp.shape[1], tp.shape[1]
+        samples, s_turned = _on_surface(located_on, sp.reshape(-1, 3), sn.reshape(-1, 3))
+        tests, t_turned = _on_surface(located_on, tp.reshape(-1, 3), tn.reshape(-1, 3))
+        s_n, t_n = sn.reshape(-1, 3)[s_turned], tn.reshape(-1, 3)[t_turned]
+        for positions, normals in poses:
+            spk, snk = _gather(faces, samples, s_turned, s_n, rest, positions, normals)
+            tpk, tnk = _gather(faces, tests, t_turned, t_n, rest, positions, normals)
+            err = np.maximum(err, interpolation_error(
+                f_act, res, spk.reshape(k, s, 3), snk.reshape(k, s, 3), tpk.reshape(k, t, 3),
+                tnk.reshape(k, t, 3), edge_act, tol_p))
+        return err
+
+    return refine(np.asarray(check, np.int64), p[corners], n[corners], evaluate, edge,
+                  located_on.size, error=error)

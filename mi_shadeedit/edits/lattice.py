@@ -268,7 +268,7 @@ def _in_chunks(evaluate):
 
 def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, evaluate,
            edge: np.ndarray, size: float, max_res: int = MAX_RES,
-           max_samples: int = MAX_SAMPLES) -> Lattice:
+           max_samples: int = MAX_SAMPLES, error=None) -> Lattice:
     """Lattices for ``faces`` where their corners' interpolation is not the lookup.
 
     Parameters
@@ -284,8 +284,14 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
         ``(K,)`` each face's longest edge.
     size
         The surface's size (the position tolerance is relative to it).
+    error
+        ``error(faces, res, p, n, tp, tn, edge) -> (K,)``: how far each face's lattice of
+        resolution ``res`` (samples ``p``, ``n`` ``(K, count(res), 3)``) is from the exact
+        values ``tp``, ``tn`` ``(K, T, 3)`` at the test points, in tolerances (> 1 refines).
+        Default: :func:`interpolation_error`, the renderer's interpolation here.
     """
     faces = np.asarray(faces, np.int64)
+    error = interpolation_error if error is None else error
     evaluate = _in_chunks(evaluate)
     tol_p = POSITION_TOLERANCE * size
     budget = max_samples
@@ -294,7 +300,7 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     for at in range(0, len(faces), BLOCK):
         part = slice(at, at + BLOCK)
         budget = _refine_block(faces[part], corners_p[part], corners_n[part], evaluate,
-                               edge[part], tol_p, max_res, budget, done)
+                               edge[part], tol_p, max_res, budget, done, error)
     done_faces, done_res, done_p, done_n = done
     if not done_faces:
         out = Lattice.empty()
@@ -311,8 +317,17 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     return Lattice(f[order], r[order], offset, ps[rows], ns[rows], np.unique(faces))
 
 
+def interpolation_error(faces, res, p, n, tp, tn, edge, tol_p) -> np.ndarray:
+    """Per face, the largest departure of the renderer's interpolation of a lattice from the
+    exact values at the test points, in tolerances (see :func:`refine`)."""
+    ip, inn = interpolate(res, p, n, _test_bary(res), edge)
+    cos = np.clip(np.sum(tn * inn, -1), -1.0, 1.0)
+    return np.maximum(np.arccos(cos) / NORMAL_TOLERANCE,
+                      np.linalg.norm(tp - ip, axis=-1) / tol_p).max(axis=1)
+
+
 def _refine_block(faces, corners_p, corners_n, evaluate, edge, tol_p, max_res, budget,
-                  done) -> int:
+                  done, error) -> int:
     """:func:`refine` for a block of faces; appends to ``done`` and returns the budget left."""
     done_faces, done_res, done_p, done_n = done
     active = np.arange(len(faces))
@@ -325,10 +340,7 @@ def _refine_block(faces, corners_p, corners_n, evaluate, edge, tol_p, max_res, b
         # Exact values at the test points of every active face.
         tp, tn = evaluate(np.repeat(f_act, len(test)), np.tile(test, (len(active), 1)))
         tp, tn = tp.reshape(len(active), len(test), 3), tn.reshape(len(active), len(test), 3)
-        ip, inn = interpolate(res, p, n, test, edge[active])
-        cos = np.clip(np.sum(tn * inn, -1), -1.0, 1.0)
-        err = np.maximum(np.arccos(cos) / NORMAL_TOLERANCE,
-                         np.linalg.norm(tp - ip, axis=-1) / tol_p).max(axis=1)
+        err = error(f_act, res, p, n, tp, tn, edge[active], tol_p)
         refine_mask = err > 1
         if res > 1:  # faces at this resolution that need no finer one are finished
             keep = ~refine_mask
