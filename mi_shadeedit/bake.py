@@ -115,6 +115,9 @@ def _mesh(session, shape):
 def mesh_data(session, shape: str | None = None) -> MeshData:
     """The current edit of one mesh of ``session``, read back from its scene parameters.
 
+    A mesh posed by a shot (:meth:`~mi_shadeedit.animation.Shot.show`) is read in that pose
+    (positions, normals and lattice of the frame on show); any other is applied first.
+
     Parameters
     ----------
     session
@@ -123,7 +126,8 @@ def mesh_data(session, shape: str | None = None) -> MeshData:
         The editable mesh's id (default: the session's default shape).
     """
     m = _mesh(session, shape)
-    session.apply(m.id)
+    if not m.posed:  # a posed mesh (a shot's frame) shows its pose's lookup already
+        session.apply(m.id)
     _ = m.surface  # fills rest_normals where the file has none
     prefix = m.key_normal[: -len(NORMAL_ATTRIBUTE)]
     params = session.params
@@ -148,10 +152,13 @@ def mesh_data(session, shape: str | None = None) -> MeshData:
         uvs = np.array(params[f"{prefix}vertex_texcoords"], np.float64).reshape(-1, 2)
         if len(uvs) != len(world_p):
             uvs = None
-    corners = m.rest[m.faces]
+    # The rest pose, or the pose on show (its world positions back in object space).
+    positions = (world_p @ m.to_object[:3, :3].T + m.to_object[:3, 3] if m.posed
+                 else m.rest.copy())
+    corners = positions[m.faces]
     edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
                    for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
-    return MeshData(m.rest.copy(), m.faces.copy(), normals, own, uvs, world_p, world_n,
+    return MeshData(positions, m.faces.copy(), normals, own, uvs, world_p, world_n,
                     own_world, attribute, m.lattice, edge)
 
 

@@ -101,7 +101,7 @@ def cmd_render_sequence(args) -> None:
         raise
     print(f"wrote {one_line(args.output)}: {result}")
     if args.preview:
-        from .usd import write_preview
+        from .preview import write_preview
 
         write_preview([result.paths[f] for f in sorted(result.paths)], args.preview,
                       fps=args.fps)
