@@ -29,7 +29,7 @@ import mitsuba as mi
 import numpy as np
 
 from ..editable import EditableMesh, _normalize, _transform
-from ..edits.carry import Located, locate, refine_for_poses
+from ..edits.carry import Located, locate, refine_for_poses, rigid_faces
 from ..errors import ShadeEditError
 from ..values import number, show
 from .camera import CameraPath
@@ -42,8 +42,10 @@ __all__ = ["Shot", "frame_seed"]
 REST_TOLERANCE = 1e-5
 #: Located lookups kept per shape (a keyed edit has one per distinct frame value).
 LOCATED_CACHE = 8
-#: Poses a lookup's sample lattices are checked in (spread over the shot).
-PROBE_POSES = 24
+#: Poses a lookup's sample lattices are checked in: the most different ones of the shot.
+PROBE_POSES = 6
+#: Vertices compared to choose them (a random subset of a large mesh).
+PROBE_VERTICES = 4096
 
 
 def frame_seed(seed: int, frame: int) -> int:
@@ -104,7 +106,8 @@ class Shot:
         for shape, seq in self.meshes.items():
             self._rest[shape] = self._check_rest(session.shapes[shape], seq, rest)
         self._located: dict[str, OrderedDict] = {s: OrderedDict() for s in self.meshes}
-        self._probe: dict[str, list] = {}
+        self._probe: dict[str, tuple] = {}
+        self._lattices: dict[str, OrderedDict] = {s: OrderedDict() for s in self.meshes}
         sensor = session.sensor
         self._sensor_params = mi.traverse(sensor)
         self._base = np.array(sensor.world_transform().matrix, np.float64).reshape(4, 4)
@@ -170,39 +173,80 @@ class Shot:
             from ..geometry.mesh import MeshSurface
 
             surface = MeshSurface(editable.rest, editable.faces, editable.rest_normals)
-        lattice = state.lattice
-        if drags:
-            # Finer samples where the mesh bends (see refine_for_poses).
-            moved = (np.any(state.p != editable.rest, axis=1)
-                     | np.any(state.n != surface.normals, axis=1))
-            check = np.union1d(np.flatnonzero(moved[editable.faces].any(axis=1)),
-                               state.lattice.faces)
-            lattice = refine_for_poses(surface, editable.surface, drags, mode, state.p,
-                                       state.n, editable.faces, check, self._poses(shape))
+        lattice = self._pose_lattice(shape, tuple(drags), surface) if drags else state.lattice
         cache[key] = located = locate(surface, editable.rest, state.p, state.n, lattice)
         if len(cache) > LOCATED_CACHE:
             cache.popitem(last=False)
         return located
 
+    def _pose_lattice(self, shape: str, drags: tuple, surface):
+        """The stack's lattices checked in the shot's poses too (see refine_for_poses).
+
+        Sequential stacks are made on their base's, as the field makes them: only the faces
+        the newest edit reaches are refined again (a keyed edit that changes from frame to
+        frame costs what it reaches, not the whole stack).
+        """
+        from ..edits.lattice import Lattice
+
+        editable = self.session.shapes[shape]
+        mode = editable.edits.mode
+        cache = self._lattices[shape]
+        key = (mode, *drags)
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+        state = editable.field.state(list(drags), mode, exact=True)
+        moved = (np.any(state.p != editable.rest, axis=1)
+                 | np.any(state.n != surface.normals, axis=1))
+        changed = np.union1d(np.flatnonzero(moved[editable.faces].any(axis=1)),
+                             state.lattice.faces)
+        base = None
+        if mode == "sequential" and len(drags) > 1:
+            base = self._pose_lattice(shape, drags[:-1], surface)
+            reached = editable.field.faces_reached(drags[-1])
+            changed = np.intersect1d(changed, reached)
+        poses, rigid = self._poses(shape)
+        fresh = refine_for_poses(surface, editable.surface, drags, mode, state.p, state.n,
+                                 editable.faces, changed, poses, rigid)
+        lattice = fresh if base is None else Lattice.merge(base.without(reached), fresh)
+        cache[key] = lattice
+        if len(cache) > 2 * LOCATED_CACHE:
+            cache.popitem(last=False)
+        return lattice
+
     def _poses(self, shape: str) -> list:
-        """Poses the lattices are checked in: up to :data:`PROBE_POSES` of the shot's frames,
-        spread over it (object space, with Mitsuba's vertex normals)."""
+        """Poses the lattices are checked in: the :data:`PROBE_POSES` of the shot's frames
+        that differ most from the rest pose and from each other (farthest-point order, by
+        the largest vertex distance), object space, with Mitsuba's vertex normals; and the
+        faces they all move rigidly (:func:`~mi_shadeedit.edits.carry.rigid_faces`)."""
         if shape not in self._probe:
             from ..editable import seam_welded_normals
             from ..geometry.topology import angle_weighted_normals
 
             editable, seq = self.session.shapes[shape], self.meshes[shape]
-            pick = np.unique(np.linspace(0, len(self.frames) - 1,
-                                         min(PROBE_POSES, len(self.frames))).round())
+            rng = np.random.default_rng(0)
+            some = (np.arange(seq.vertex_count) if seq.vertex_count <= PROBE_VERTICES
+                    else rng.choice(seq.vertex_count, PROBE_VERTICES, replace=False))
+            sampled = np.stack([seq.positions(f)[some] for f in self.frames])
+            chosen = [sampled[0] * 0 + editable.rest[some]]  # the rest pose, checked anyway
+            picks = []
+            far = np.full(len(self.frames), np.inf)
+            for _ in range(min(PROBE_POSES, len(self.frames))):
+                far = np.minimum(far, np.abs(sampled - chosen[-1]).max(axis=(1, 2)))
+                i = int(np.argmax(far))
+                if far[i] <= 0:
+                    break
+                picks.append(i)
+                chosen.append(sampled[i])
             poses = []
-            for i in pick.astype(int):
+            for i in picks:
                 p, n = seq.pose(self.frames[i])
                 if n is None:
                     n = angle_weighted_normals(p, editable.faces)
                     if editable.welds_seams:
                         n = seam_welded_normals(p, editable.faces, n)
                 poses.append((p, _normalize(np.asarray(n, np.float64))))
-            self._probe[shape] = poses
+            self._probe[shape] = (poses, rigid_faces(editable.rest, editable.faces, poses))
         return self._probe[shape]
 
     def show(self, frame: int) -> None:

@@ -36,7 +36,8 @@ class ShotSpec:
         An edit file (None: no edits).
     meshes
         ``(shape id or None, pattern)`` pairs: each moving mesh's files (None: the default
-        shape).
+        shape). A relative pattern that names no file from the current folder is taken
+        relative to the scene's folder (as Mitsuba takes a scene's file names).
     frames
         The shot's frames (None: the sequences').
     orbit
@@ -86,6 +87,20 @@ class ShotSpec:
             session.load_edits(self.edits)
         meshes = {}
         for shape, pattern in self.meshes:
+            pattern = _beside(pattern, session.scene_path)
             meshes[session.editable(shape).id] = MeshSequence.from_pattern(pattern)
         frames = None if self.frames is None else list(self.frames)
         return Shot(session, meshes or None, frames, self.camera_path(), self.rest)
+
+
+def _beside(pattern: str, scene_path) -> str:
+    """``pattern`` as given, or relative to the scene's folder if only there it names files."""
+    import glob
+
+    from .sequence import frame_pattern
+
+    _, here, _ = frame_pattern(pattern)
+    if os.path.isabs(pattern) or glob.glob(here):
+        return pattern
+    beside = os.path.join(os.path.dirname(os.path.abspath(scene_path)), pattern)
+    return beside if glob.glob(frame_pattern(beside)[1]) else pattern

@@ -28,7 +28,7 @@ import numpy as np
 from ..geometry import SurfacePoints
 from .lattice import Lattice
 
-__all__ = ["Located", "carry", "locate", "refine_for_poses"]
+__all__ = ["Located", "carry", "locate", "refine_for_poses", "rigid_faces"]
 
 #: Looked-up normals further than this (chord length) from the blend of their triangle's
 #: normals are turned with the triangle rather than blended again.
@@ -114,6 +114,24 @@ def _gather(faces: np.ndarray, points: SurfacePoints, turned: np.ndarray, rest_n
     return p, n
 
 
+def _gather_poses(faces, points: SurfacePoints, turned, rest_normal, rest, positions,
+                  normals):
+    """:func:`_gather` in every pose at once: ``positions``, ``normals`` ``(P, V, 3)``;
+    returns ``(P, N, 3)`` positions and unit normals."""
+    corners = np.take(faces, points.face, axis=0)
+    b = points.bary[None, :, :, None]  # (1, N, 3, 1)
+    p = (b * positions[:, corners]).sum(axis=2)  # (P, N, 3)
+    blend = (b * normals[:, corners]).sum(axis=2)
+    n = blend / np.maximum(np.linalg.norm(blend, axis=-1, keepdims=True), 1e-300)
+    if turned.any():
+        c = corners[turned]
+        f0 = _frames(rest[c])
+        for i in range(len(positions)):
+            fk = _frames(positions[i][c])
+            n[i, turned] = np.einsum("nji,njk,nk->ni", fk, f0, rest_normal)
+    return p, n
+
+
 def carry(located: Located, faces: np.ndarray, rest: np.ndarray, positions: np.ndarray,
           normals: np.ndarray, normal_matrix: np.ndarray | None = None):
     """The located lookup in another pose, at the moved vertices and the lattice samples.
@@ -140,8 +158,34 @@ def carry(located: Located, faces: np.ndarray, rest: np.ndarray, positions: np.n
     return vp, vn, sp, sn
 
 
+def rigid_faces(rest: np.ndarray, faces: np.ndarray, poses, tolerance: float = 1e-9
+                ) -> np.ndarray:
+    """``(F,)`` faces around which every pose moves the mesh rigidly: each of their corners'
+    faces turns and shifts by one and the same rigid motion (static parts, rigid limbs).
+
+    A lookup that lands only on such faces is carried by a rigid motion, which commutes with
+    the renderer's interpolation: its lattices need no check in the poses.
+    """
+    ok = np.ones(len(rest), bool)
+    size = float(np.ptp(rest, axis=0).max()) or 1.0
+    f0 = _frames(rest[faces])
+    for positions, _ in poses:
+        fk = _frames(positions[faces])
+        rot = np.einsum("fji,fjk->fik", fk, f0)  # R_f = F_k^T F_0
+        shift = positions[faces[:, 0]] - np.einsum("fij,fj->fi", rot, rest[faces[:, 0]])
+        motion = np.concatenate([rot.reshape(-1, 9), shift / size], axis=1)  # (F, 12)
+        # Each vertex's motions over its faces: their spread must be nil.
+        lo = np.full((len(rest), 12), np.inf)
+        hi = np.full((len(rest), 12), -np.inf)
+        for k in range(3):
+            np.minimum.at(lo, faces[:, k], motion)
+            np.maximum.at(hi, faces[:, k], motion)
+        ok &= (hi - lo).max(axis=1) <= tolerance
+    return ok[faces].all(axis=1)
+
+
 def refine_for_poses(located_on, surface, drags, mode: str, p: np.ndarray, n: np.ndarray,
-                     faces: np.ndarray, check: np.ndarray, poses) -> Lattice:
+                     faces: np.ndarray, check: np.ndarray, poses, rigid=None) -> Lattice:
     """Sample lattices exact to the lattices' tolerance at the rest pose *and* in ``poses``.
 
     A lattice refined at the rest pose interpolates the carried lookup well where the
@@ -162,6 +206,9 @@ def refine_for_poses(located_on, surface, drags, mode: str, p: np.ndarray, n: np
         ``(F, 3)`` the mesh's triangles; ``check``: the faces the stack may change.
     poses
         ``[(positions (V, 3), unit normals (V, 3))]`` object space.
+    rigid
+        ``(F,)`` :func:`rigid_faces` of the poses (None: every face checked in them): a face
+        whose samples and test points all land on rigid faces is checked at rest only.
     """
     from .evaluate import lookup
     from .lattice import interpolation_error, refine
@@ -181,18 +228,42 @@ def refine_for_poses(located_on, surface, drags, mode: str, p: np.ndarray, n: np
             looked = lookup(list(drags), SurfacePoints(surface.project(x).p), surface, mode)
         return looked.p, surface.normal(looked)
 
+    # Every pose at once: (P, V, 3) arrays, so each check is a few large numpy operations.
+    pose_p = np.stack([np.asarray(q, np.float64) for q, _ in poses]) if poses else None
+    pose_n = np.stack([np.asarray(m, np.float64) for _, m in poses]) if poses else None
+
     def error(f_act, res, sp, sn, tp, tn, edge_act, tol_p):
         err = interpolation_error(f_act, res, sp, sn, tp, tn, edge_act, tol_p)
-        k, s, t = sp.shape[0], sp.shape[1], tp.shape[1]
+        if pose_p is None:
+            return err
         samples, s_turned = _on_surface(located_on, sp.reshape(-1, 3), sn.reshape(-1, 3))
         tests, t_turned = _on_surface(located_on, tp.reshape(-1, 3), tn.reshape(-1, 3))
-        s_n, t_n = sn.reshape(-1, 3)[s_turned], tn.reshape(-1, 3)[t_turned]
-        for positions, normals in poses:
-            spk, snk = _gather(faces, samples, s_turned, s_n, rest, positions, normals)
-            tpk, tnk = _gather(faces, tests, t_turned, t_n, rest, positions, normals)
-            err = np.maximum(err, interpolation_error(
-                f_act, res, spk.reshape(k, s, 3), snk.reshape(k, s, 3), tpk.reshape(k, t, 3),
-                tnk.reshape(k, t, 3), edge_act, tol_p))
+        s, t = sp.shape[1], tp.shape[1]
+        if rigid is not None:  # only where a pose bends what the lookup lands on
+            bends = ~(rigid[samples.face].reshape(-1, s).all(axis=1)
+                      & rigid[tests.face].reshape(-1, t).all(axis=1))
+            if not bends.any():
+                return err
+            rows = np.flatnonzero(bends)
+            sp, sn, tp, tn = sp[rows], sn[rows], tp[rows], tn[rows]
+            f_act, edge_act = f_act[rows], edge_act[rows]
+            samples = samples.take(np.flatnonzero(np.repeat(bends, s)))
+            tests = tests.take(np.flatnonzero(np.repeat(bends, t)))
+            s_turned = s_turned[np.repeat(bends, s)]
+            t_turned = t_turned[np.repeat(bends, t)]
+        else:
+            rows = slice(None)
+        k = sp.shape[0]
+        spk, snk = _gather_poses(faces, samples, s_turned, sn.reshape(-1, 3)[s_turned], rest,
+                                 pose_p, pose_n)
+        tpk, tnk = _gather_poses(faces, tests, t_turned, tn.reshape(-1, 3)[t_turned], rest,
+                                 pose_p, pose_n)
+        q = len(pose_p)
+        pose_err = interpolation_error(
+            np.tile(f_act, q), res, spk.reshape(q * k, s, 3), snk.reshape(q * k, s, 3),
+            tpk.reshape(q * k, t, 3), tnk.reshape(q * k, t, 3), np.tile(edge_act, q), tol_p)
+        err = err.copy()
+        err[rows] = np.maximum(err[rows], pose_err.reshape(q, k).max(axis=0))
         return err
 
     return refine(np.asarray(check, np.int64), p[corners], n[corners], evaluate, edge,
