@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import ShadeEditError
 from ..values import one_line, show
 
-__all__ = ["MeshSequence", "frame_pattern"]
+__all__ = ["MeshSequence", "frame_pattern", "frames_on_disk"]
 
 _PY = re.compile(r"\{frame(?::0?(\d+)d)?\}")
 _HASH = re.compile(r"#+")
@@ -157,13 +157,9 @@ class MeshSequence:
         ShadeEditError
             One line naming the file: missing, unreadable, or of another topology.
         """
-        name, pattern_glob, rx = frame_pattern(pattern)
+        name, _, _ = frame_pattern(pattern)
         if frames is None:
-            found = sorted(int(m.group(1)) for m in (rx.match(p) for p in glob.glob(pattern_glob))
-                           if m)
-            if not found:
-                raise ShadeEditError(f"no mesh file matches {one_line(str(pattern))}")
-            frames = found
+            frames = frames_on_disk(pattern)
         else:
             frames = [int(f) for f in frames]
         if not frames:
@@ -172,8 +168,13 @@ class MeshSequence:
         missing = [f for f in frames if not paths[f].is_file()]
         if missing:
             more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+            try:
+                found = frames_on_disk(pattern)
+                have = f"; the files found hold frames {found[0]}..{found[-1]}"
+            except ShadeEditError:
+                have = ""
             raise ShadeEditError(f"frame {missing[0]}: mesh file {one_line(str(paths[missing[0]]))}"
-                                 f" not found{more}")
+                                 f" not found{more}{have}")
         first = frames[0]
         p0, f0, _ = _read(paths[first])
         for k in frames[1:]:
@@ -193,6 +194,15 @@ class MeshSequence:
             return p, n
 
         return cls(frames, f0, len(p0), load, {k: str(v) for k, v in paths.items()})
+
+
+def frames_on_disk(pattern) -> list[int]:
+    """The frame numbers of the files a pattern names, increasing (one line if none)."""
+    _, pattern_glob, rx = frame_pattern(pattern)
+    found = sorted(int(m.group(1)) for m in (rx.match(p) for p in glob.glob(pattern_glob)) if m)
+    if not found:
+        raise ShadeEditError(f"no mesh file matches {one_line(str(pattern))}")
+    return found
 
 
 def _faces(faces, n_vertices: int, what: str) -> np.ndarray:

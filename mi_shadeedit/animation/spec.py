@@ -85,12 +85,19 @@ class ShotSpec:
         session = Session(self.scene, variant=self.variant, **dict(self.scene_params))
         if self.edits is not None:
             session.load_edits(self.edits)
-        meshes = {}
+        from .sequence import frames_on_disk
+
+        meshes, rest = {}, self.rest
         for shape, pattern in self.meshes:
             pattern = _beside(pattern, session.scene_path)
-            meshes[session.editable(shape).id] = MeshSequence.from_pattern(pattern)
+            wanted = None
+            if self.frames is not None:  # read only the frames the shot needs, and the rest
+                first = frames_on_disk(pattern)[0] if self.rest is None else self.rest
+                rest = first
+                wanted = sorted({*self.frames, first})
+            meshes[session.editable(shape).id] = MeshSequence.from_pattern(pattern, wanted)
         frames = None if self.frames is None else list(self.frames)
-        return Shot(session, meshes or None, frames, self.camera_path(), self.rest)
+        return Shot(session, meshes or None, frames, self.camera_path(), rest)
 
 
 def _beside(pattern: str, scene_path) -> str:

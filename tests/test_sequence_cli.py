@@ -1,0 +1,129 @@
+"""`shadeedit render-sequence`: numbered frames, resume, previews, USD, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import meshscene as ms
+import mitsuba as mi
+import numpy as np
+import pytest
+
+import mi_shadeedit as se
+from mi_shadeedit.animation import MeshSequence, Shot
+from mi_shadeedit.cli import main
+from mi_shadeedit.geometry.generate import waving_figure, write_sequence
+
+FRAMES = 6
+
+
+@pytest.fixture
+def figure(tmp_path):
+    """A small animated scene in tmp_path: 6 frames of the waving figure, one keyed drag."""
+    p, f, _ = waving_figure(FRAMES, subdivisions=2)
+    write_sequence(tmp_path, p, f, pattern="body_{frame:04d}.ply")
+    scene = ms.write_scene(tmp_path, tmp_path / "body_0000.ply", name="body", size=24,
+                           origin=(0.3, -4.5, 0.6), target=(0.3, 0, 0.1), fov=30)
+    s = se.Session(scene)
+    s.drag((0.50, -0.09, 0.46), (0.36, -0.12, 0.36))
+    s.key(0, radius=0.4)
+    s.key(5, radius=0.6)
+    s.save_edits(tmp_path / "edits.json")
+    return tmp_path, scene
+
+
+def _args(folder, scene, *more):
+    return ["render-sequence", str(scene), "--meshes", str(folder / "body_####.ply"),
+            "--edits", str(folder / "edits.json"), "--spp", "1", *more]
+
+
+def test_frames_are_written_resumed_and_match_the_api(figure, capsys):
+    folder, scene = figure
+    out = folder / "out" / "f_####.exr"
+    assert main(_args(folder, scene, "-o", str(out), "--orbit", "30")) == 0
+    files = sorted((folder / "out").iterdir())
+    assert [f.name for f in files] == [f"f_{k:04d}.exr" for k in range(FRAMES)]
+    s = se.Session(scene)
+    s.load_edits(folder / "edits.json")
+    from mi_shadeedit.animation import CameraPath
+
+    shot = Shot(s, MeshSequence.from_pattern(str(folder / "body_####.ply")),
+                camera=CameraPath.turntable(30))
+    for k in (0, 3, 5):  # frame k renders with seed k: the same in any process
+        assert np.array_equal(np.array(mi.Bitmap(str(files[k]))), shot.render(k, spp=1))
+    assert "6 frames rendered" in capsys.readouterr().out
+    stamps = {f.name: f.stat().st_mtime_ns for f in files}
+    files[1].unlink()
+    files[4].unlink()
+    assert main(_args(folder, scene, "-o", str(out), "--orbit", "30")) == 0
+    assert "2 frames rendered, 4 already there" in capsys.readouterr().out
+    again = {f.name: f.stat().st_mtime_ns for f in sorted((folder / "out").iterdir())}
+    assert {k for k in again if again[k] != stamps.get(k)} == {"f_0001.exr", "f_0004.exr"}
+    assert main(_args(folder, scene, "-o", str(out), "--no-resume", "--frames", "2:3")) == 0
+    assert "2 frames rendered, 0 already there" in capsys.readouterr().out
+    assert not [f for f in (folder / "out").iterdir() if f.name.startswith(".")]
+
+
+def test_preview_and_usd_come_with_the_frames(figure, capsys):
+    folder, scene = figure
+    assert main(_args(folder, scene, "-o", str(folder / "png" / "f_##.png"),
+                      "--preview", str(folder / "shot.gif"), "--usd",
+                      str(folder / "shot.usda"))) == 0
+    import imageio.v3 as iio
+    from pxr import Usd, UsdGeom
+
+    assert iio.imread(folder / "shot.gif", index=None).shape[0] == FRAMES
+    stage = Usd.Stage.Open(str(folder / "shot.usda"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/body"))
+    assert len(mesh.GetPointsAttr().GetTimeSamples()) == FRAMES
+    out = capsys.readouterr().out
+    assert "shot.gif (6 frames" in out and "shot.usda (6 time samples)" in out
+
+
+def _one_line_exit_2(args, capsys, *words):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("shadeedit: error:"), err
+    for w in words:
+        assert w in err, err
+    return err
+
+
+def test_bad_input_is_one_line_and_exit_2(figure, capsys, tmp_path_factory):
+    folder, scene = figure
+    out = str(folder / "bad" / "f_####.png")
+    # A frame range out of the sequence, and one that is backwards.
+    _one_line_exit_2(_args(folder, scene, "-o", out, "--frames", "4:9"), capsys,
+                     "frame 6", "not found", "hold frames 0..5")
+    _one_line_exit_2(_args(folder, scene, "-o", out, "--frames", "5:2"), capsys,
+                     "comes before the first")
+    _one_line_exit_2(_args(folder, scene, "-o", out, "--frames", "a:b"), capsys, "--frames")
+    # An unreachable cluster; a cluster named twice.
+    _one_line_exit_2(_args(folder, scene, "-o", out, "--address", "tcp://127.0.0.1:1"), capsys,
+                     "cannot reach the Dask scheduler")
+    _one_line_exit_2(_args(folder, scene, "-o", out, "--workers", "2", "--address",
+                           "tcp://127.0.0.1:1"), capsys, "not both")
+    # An output pattern without a frame number.
+    _one_line_exit_2(_args(folder, scene, "-o", str(folder / "f.png")), capsys,
+                     "no frame number")
+    # Keys out of order, and duplicated, in the edit file.
+    data = json.loads((folder / "edits.json").read_text())
+    for track, word in (([[5, 0.4], [2, 0.6]], "before frame 5"),
+                        ([[3, 0.4], [3, 0.6]], "repeats frame 3")):
+        data["edits"][0]["keys"] = {"radius": track}
+        (folder / "edits.json").write_text(json.dumps(data))
+        _one_line_exit_2(_args(folder, scene, "-o", out), capsys, word)
+    assert not (folder / "bad").exists() or not list((folder / "bad").iterdir())
+
+
+def test_a_changed_or_missing_mesh_frame_is_one_line(figure, capsys):
+    folder, scene = figure
+    args = ["render-sequence", str(scene), "--meshes", str(folder / "body_####.ply"),
+            "-o", str(folder / "x" / "f_####.png")]
+    (folder / "body_0003.ply").unlink()
+    _one_line_exit_2([*args, "--frames", "1:4"], capsys, "frame 3", "not found")
+    other, f2, _ = waving_figure(2, subdivisions=1)
+    write_sequence(folder, other, f2, pattern="other_{frame:04d}.ply")
+    (folder / "other_0001.ply").rename(folder / "body_0002.ply")  # another topology
+    _one_line_exit_2([*args, "--frames", "0:2"], capsys, "body_0002.ply", "same topology")
+    assert not (folder / "x").exists() or not list((folder / "x").iterdir())
