@@ -225,6 +225,9 @@ def _read(path: Path):
 
     from ..editable import file_has_normals
     from ..meshfiles import checked_mesh_file
+    from ..variant import set_variant
+
+    set_variant()  # the active one, else llvm_ad_rgb: Mitsuba's loaders need a variant
 
     kind = {".ply": "ply", ".obj": "obj"}.get(path.suffix.lower())
     if kind is None:

@@ -249,6 +249,27 @@ class Shot:
             self._probe[shape] = (poses, rigid_faces(editable.rest, editable.faces, poses))
         return self._probe[shape]
 
+    # ------------------------------------------------------- prepared lookups
+    def prepare(self, frame: int) -> None:
+        """Locate the lookups ``frame`` shows (poses checked), without showing it."""
+        for shape in self.meshes:
+            keyed = bool(self.session.keys(shape))
+            drags = (self.session.edits_at(frame, shape) if keyed
+                     else list(self.session.shapes[shape].edits.drags))
+            self._located_for(shape, drags)
+
+    def prepared(self) -> dict:
+        """What this shot has located and checked, to hand to another process's shot of the
+        same spec (:meth:`adopt`): a worker then skips what the client did once."""
+        return {"located": self._located, "lattices": self._lattices, "probe": self._probe}
+
+    def adopt(self, prepared: dict) -> None:
+        """Take another shot's :meth:`prepared` lookups (a shot of the same spec)."""
+        for name in ("located", "lattices", "probe"):
+            for shape, value in prepared[name].items():
+                if shape in self.meshes:
+                    getattr(self, f"_{name}")[shape] = value
+
     def show(self, frame: int) -> None:
         """Put the scene in the state of ``frame``: poses, edits and camera."""
         if isinstance(frame, bool) or not isinstance(frame, int | np.integer):
