@@ -8,6 +8,9 @@
 - ``docs/operators.png``: the highlight operators on the sphere's circular highlight (top:
   unedited, scaled, split, squared; bottom: a drag's ellipse, rotated by 45, 90 and -45
   degrees).
+- ``docs/figure.png``, ``docs/figure.gif``: the waving figure's shot (``scenes/figure.xml``
+  with ``scenes/figure_edits.json``, a 60-degree turntable): frames 0, 6, 12 and 18 unedited
+  and edited, and the edited shot as a GIF (through ``shadeedit render-sequence``).
 """
 
 from __future__ import annotations
@@ -97,8 +100,30 @@ def operators() -> None:
     write_image(DOCS / "operators.png", np.concatenate([upper, gap, lower], axis=0))
 
 
+def figure() -> None:
+    import tempfile
+
+    from mi_shadeedit.animation import CameraPath, MeshSequence, Shot
+
+    frames = MeshSequence.from_pattern(SCENES / "meshes" / "figure" / "body_####.ply")
+    rows = []
+    for edits in (None, SCENES / "figure_edits.json"):
+        s = se.Session(SCENES / "figure.xml", width=192, height=192)
+        if edits is not None:
+            s.load_edits(edits)
+        shot = Shot(s, frames, camera=CameraPath.turntable(60))
+        rows.append(row([shot.render(f, spp=128) for f in (0, 6, 12, 18)]))
+    gap = np.ones((4, rows[0].shape[1], 3), np.float32)
+    write_image(DOCS / "figure.png", np.concatenate([rows[0], gap, rows[1]], axis=0))
+    with tempfile.TemporaryDirectory() as tmp:
+        shadeedit(["render-sequence", "figure", "--meshes", "meshes/figure/body_####.ply",
+                   "--edits", "figure_edits.json", "--orbit", "60", "--frames", "0:23:2",
+                   "--resolution", "160x160", "--spp", "64", "-o", f"{tmp}/f_####.png",
+                   "--preview", str(DOCS / "figure.gif"), "--fps", "6"])
+
+
 if __name__ == "__main__":
-    names = sys.argv[1:] or ["demo", "spot", "pair", "operators"]
+    names = sys.argv[1:] or ["demo", "spot", "pair", "operators", "figure"]
     if "demo" in names:
         shadeedit(["demo", "-o", str(DOCS / "demo.png")])
     if "spot" in names:
@@ -107,3 +132,5 @@ if __name__ == "__main__":
         pair()
     if "operators" in names:
         operators()
+    if "figure" in names:
+        figure()

@@ -80,6 +80,17 @@ def test_preview_and_usd_come_with_the_frames(figure, capsys):
     assert "shot.gif (6 frames" in out and "shot.usda (6 time samples)" in out
 
 
+def test_frame_ranges():
+    from mi_shadeedit.animation.command import parse_frames
+
+    assert parse_frames("0:23:2") == list(range(0, 24, 2))
+    assert parse_frames("3:5") == [3, 4, 5] and parse_frames("7") == [7]
+    assert parse_frames("-2:1") == [-2, -1, 0, 1]
+    for bad in ("5:2", "1:2:0", "a", "1:", ":3", "1:2:3:4"):
+        with pytest.raises(se.ShadeEditError, match="--frames"):
+            parse_frames(bad)
+
+
 def _one_line_exit_2(args, capsys, *words):
     assert main(args) == 2
     err = capsys.readouterr().err.strip()

@@ -33,7 +33,7 @@ def parse_frames(text: str) -> list[int]:
         raise ShadeEditError(f"--frames {one_line(text)}: write FIRST:LAST (both included),"
                              " FIRST:LAST:STEP or one frame, e.g. 0:23")
     a = parse_number(parts[0], "--frames first frame", integer=True)
-    b = parse_number(parts[-1], "--frames last frame", integer=True) if len(parts) > 1 else a
+    b = parse_number(parts[1], "--frames last frame", integer=True) if len(parts) > 1 else a
     step = parse_number(parts[2], "--frames step", lo=1, integer=True) if len(parts) == 3 else 1
     if b < a:
         raise ShadeEditError(f"--frames {one_line(text)}: the last frame {b} comes before the"
