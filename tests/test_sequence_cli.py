@@ -68,7 +68,9 @@ def test_preview_and_usd_come_with_the_frames(figure, capsys):
     folder, scene = figure
     assert main(_args(folder, scene, "-o", str(folder / "png" / "f_##.png"),
                       "--preview", str(folder / "shot.gif"), "--usd",
-                      str(folder / "shot.usda"))) == 0
+                      str(folder / "shot.usda"), "--export",
+                      str(folder / "baked" / "body_##.ply"))) == 0
+    assert len(list((folder / "baked").glob("body_*.ply"))) == FRAMES
     import imageio.v3 as iio
     from pxr import Usd, UsdGeom
 
@@ -78,6 +80,35 @@ def test_preview_and_usd_come_with_the_frames(figure, capsys):
     assert len(mesh.GetPointsAttr().GetTimeSamples()) == FRAMES
     out = capsys.readouterr().out
     assert "shot.gif (6 frames" in out and "shot.usda (6 time samples)" in out
+    assert "(6 mesh files)" in out
+
+
+def test_ctrl_c_keeps_the_finished_frames(figure):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    folder, scene = figure
+    out = folder / "slow"
+    cmd = [sys.executable, "-m", "mi_shadeedit.cli", *_args(folder, scene, "-o",
+                                                            str(out / "f_####.exr"))]
+    cmd[cmd.index("--spp") + 1] = "512"
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(out.glob("f_*.exr")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    finished = sorted(out.glob("f_*.exr"))
+    assert proc.returncode == 130, err
+    assert f"interrupted; {len(finished)} finished frame" in err and "resume" in err, err
+    assert 1 <= len(finished) < FRAMES
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    for f in finished:
+        assert np.array(mi.Bitmap(str(f))).shape == (24, 24, 3)
 
 
 def test_frame_ranges():

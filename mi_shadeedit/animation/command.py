@@ -85,6 +85,10 @@ def cmd_render_sequence(args) -> None:
         from ..fileio import check_output
 
         check_output(args.usd, kinds=(".usd", ".usda", ".usdc"), what="--usd")
+    if args.export:
+        from .sequence import frame_pattern
+
+        frame_pattern(args.export, "--export")
     done = 0
     try:
         with _quiet_mitsuba():
@@ -111,6 +115,11 @@ def cmd_render_sequence(args) -> None:
 
         bake_usd(shot, args.usd)
         print(f"wrote {one_line(args.usd)} ({len(shot.frames)} time samples)")
+    if args.export:
+        from .usd import export_frames
+
+        written = export_frames(shot, args.export)
+        print(f"wrote {one_line(args.export)} ({len(written)} mesh files)")
 
 
 def add_parser(sub, types) -> None:
@@ -157,6 +166,9 @@ def add_parser(sub, types) -> None:
     r.add_argument("--usd", metavar="FILE",
                    help="also bake the edited mesh to USD (.usd, .usda, .usdc): points and"
                         " edited normals as time samples")
+    r.add_argument("--export", metavar="PATTERN",
+                   help="also write the edited mesh of every frame: .ply, .glb or .gltf, e.g."
+                        " 'baked/body_####.ply'")
     r.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb)")
     r.add_argument("-D", dest="define", action="append", type=types["define"],
                    metavar="KEY=VALUE", help="set a scene <default> parameter (repeatable)")
