@@ -7,8 +7,8 @@ measures the distribution itself (its process uses every core, as the single one
 share this machine's two cores. The cluster's start-up
 (start and close of a 2-worker ``LocalCluster``, no shot) is timed on its own; the per-frame
 overhead is ``((cluster - start-up) - single) / N``. It holds every worker's own shot set-up
-(building the shot and locating the edit on every pose, once per process, which the single
-process does once), and the scheduling of the tasks.
+(loading the scene and the sequence; the client locates the edit's lookups once, while the
+cluster starts, and hands them to the workers) and the scheduling of the tasks.
 
 On a machine with as many cores as workers the cluster has no cores to gain: Dr.Jit's
 threads already use them all in one process. What it buys is workers on other machines.
@@ -65,7 +65,7 @@ def run(cfg: Config) -> Iterator[Row]:
     from mi_shadeedit.animation import farm
     from mi_shadeedit.animation.output import render_sequence
 
-    frames = cfg.pick(8, 2)
+    frames = cfg.pick(12, 2)
     size = cfg.pick(256, 32)
     spp = cfg.pick(96, 1)
     repeats = 1 if cfg.smoke else min(cfg.repeats, 3)

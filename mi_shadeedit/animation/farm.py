@@ -43,6 +43,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 
 from ..errors import ShadeEditError
 
@@ -75,9 +76,8 @@ _SHOTS_LOCK = threading.Lock()
 
 
 # ------------------------------------------------------------------ on a worker
-def _shot(name: str, spec: ShotSpec, prepared: dict | None = None) -> Shot:
-    """This process's shot ``name``, built from ``spec`` on first use (with the client's
-    ``prepared`` lookups: :meth:`Shot.prepared`).
+def _shot(name: str, spec: ShotSpec) -> Shot:
+    """This process's shot ``name``, built from ``spec`` on first use.
 
     The worker plugin builds it when it joins; a task may still get here first (a restarted
     worker runs tasks while its plugins set up), so the lock makes it wait for that build.
@@ -85,10 +85,7 @@ def _shot(name: str, spec: ShotSpec, prepared: dict | None = None) -> Shot:
     with _SHOTS_LOCK:
         shot = _SHOTS.get(name)
         if shot is None:
-            shot = spec.build()
-            if prepared is not None:
-                shot.adopt(prepared)
-            _SHOTS[name] = shot
+            shot = _SHOTS[name] = spec.build()
         return shot
 
 
@@ -96,10 +93,15 @@ def _render_frame(name: str, spec: ShotSpec, frame: int, spp: int | None, seed: 
                   path: str) -> int:
     """The task: render ``frame`` and write its file (atomically); returns the frame."""
     # Unpickling this function imported mi_shadeedit, so drjit found its LLVM before loading.
-    # (The plugin built the shot with the client's lookups; if it has not yet, this waits.)
     shot = _shot(name, spec)
     write_image(path, shot.render(frame, spp=spp, seed=seed))
     return frame
+
+
+def _adopt(name: str, spec: ShotSpec, prepared: dict) -> None:
+    """Give this worker's shot the lookups the client located (run on every worker; one
+    that starts again later locates them itself)."""
+    _shot(name, spec).adopt(prepared)
 
 
 def _remove_stale(folders: list[str]) -> list[str]:
@@ -110,12 +112,12 @@ def _remove_stale(folders: list[str]) -> list[str]:
 class ShotPlugin(WorkerPlugin):
     """Builds the shot on each worker as it joins (restarted ones too), drops it at the end."""
 
-    def __init__(self, name: str, spec: ShotSpec, prepared: dict | None = None):
-        self.name, self.spec, self.prepared = name, spec, prepared
+    def __init__(self, name: str, spec: ShotSpec):
+        self.name, self.spec = name, spec
 
     async def setup(self, worker) -> None:
         # In a thread: building takes seconds, and the worker must keep answering meanwhile.
-        await asyncio.to_thread(_shot, self.name, self.spec, self.prepared)
+        await asyncio.to_thread(_shot, self.name, self.spec)
 
     def teardown(self, worker) -> None:
         with _SHOTS_LOCK:
@@ -170,7 +172,16 @@ def _client(workers: int | None, address: str | None) -> Iterator[distributed.Cl
     # thread each rendered no faster (7.5 s a frame against 7.2 s), and with one thread
     # Mitsuba's EXR writer hangs (drjit 1.5 / mitsuba 3.9.1: its OpenEXR tasks wait on that pool).
     # The scheduler runs in this process: it reads allowed-failures when it starts.
-    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+    # numpy's threads: Dask pins them to 1 per worker; a frame's pose (numpy) then takes the
+    # cores the workers leave (one worker on 2 cores: 2 threads, 10% faster frames).
+    blas = str(max(1, (os.cpu_count() or 1) // n))
+    environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
+               "OMP_NUM_THREADS": blas, "MKL_NUM_THREADS": blas, "OPENBLAS_NUM_THREADS": blas}
+    # glibc handing freed memory back at once (Dask's 64 KiB threshold) made the frames'
+    # large numpy temporaries 5-10% slower to allocate.
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                          "distributed.nanny.pre-spawn-environ": environ}):
         cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                            dashboard_address=None, silence_logs=logging.ERROR)
     try:
@@ -257,32 +268,48 @@ def render_on_cluster(spec: ShotSpec, output, spp: int | None = None, seed: int 
     try:
         frames = shot.frames if frames is None else shot._check_frames(frames)
         paths = frame_files(output, frames, _inputs(shot))
-        todo = pending(paths, resume)
-        # The lookups located once, here, for every worker (each would spend seconds on it):
-        # those of the first frame, whose edits the other frames share but for their keys.
-        if todo:
-            shot.prepare(todo[0])
-        prepared = shot.prepared()
-    finally:
+    except BaseException:
         shot.close()
-    # Workers render in the variant the spec resolved to here, not in their own default.
-    spec = dataclasses.replace(spec, variant=mi.variant())
-    del shot
+        raise
+    todo = pending(paths, resume)
     result = SequenceResult(paths, skipped=[f for f in frames if f not in todo])
     if not todo:
+        shot.close()
         result.seconds = time.perf_counter() - start
         return result
-
+    # Workers render in the variant the spec resolved to here, not in their own default.
+    spec = dataclasses.replace(spec, variant=mi.variant())
     name = _plugin_name(spec, uuid.uuid4().hex[:8])
     # Workers may run in other folders: they get absolute paths.
     targets = {f: os.path.abspath(p) for f, p in paths.items()}
     folders = sorted({os.path.dirname(p) for p in targets.values()})
-    with _quiet(), _client(workers, address) as client, \
-            _bar(len(frames), len(result.skipped), progress) as bar:
+    with _quiet(), contextlib.ExitStack() as stack:
+        # The cluster starts, and its workers build the shot, while this process locates the
+        # lookups once for all of them (seconds each would spend): those of the first frame,
+        # whose edits the other frames share but for their keys.
+        pool = stack.enter_context(ThreadPoolExecutor(1))
+
+        def start_cluster() -> distributed.Client:
+            client = stack.enter_context(_client(workers, address))
+            client.register_plugin(ShotPlugin(name, spec), name=name)
+            return client
+
+        starting = pool.submit(start_cluster)
+        try:
+            shot.prepare(todo[0])
+            prepared = shot.prepared()
+        except BaseException:
+            with contextlib.suppress(Exception):
+                starting.result()
+            raise
+        finally:
+            shot.close()
+            del shot
+        client = starting.result()
+        bar = stack.enter_context(_bar(len(frames), len(result.skipped), progress))
         futures = {}
         try:
-            # Every worker builds the shot now, in parallel; a worker that joins later, as it joins.
-            client.register_plugin(ShotPlugin(name, spec, prepared), name=name)
+            client.run(_adopt, name, spec, prepared)
             for i, f in enumerate(todo):
                 fut = client.submit(_render_frame, name, spec, f, spp, seed,
                                     targets[f], key=f"{name}-frame-{f}",
