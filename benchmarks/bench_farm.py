@@ -65,10 +65,10 @@ def run(cfg: Config) -> Iterator[Row]:
     from mi_shadeedit.animation import farm
     from mi_shadeedit.animation.output import render_sequence
 
-    frames = cfg.pick(12, 2)
+    frames = cfg.pick(32, 2)
     size = cfg.pick(256, 32)
-    spp = cfg.pick(96, 1)
-    repeats = 1 if cfg.smoke else min(cfg.repeats, 3)
+    spp = cfg.pick(160, 1)
+    repeats = 1 if cfg.smoke else min(cfg.repeats, 2)
     with tempfile.TemporaryDirectory(prefix="shadeedit-bench-") as tmp:
         tmp = Path(tmp)
         spec = _shot_files(tmp, frames, size, cfg.pick(2, 1))

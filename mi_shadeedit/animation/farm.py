@@ -57,7 +57,7 @@ except ImportError:  # an optional dependency
 
 from ..fileio import remove_stale_temp_files, write_image
 from ..values import MAX_SPP, number, one_line, show
-from .output import SequenceResult, _bar, _inputs, frame_files, pending
+from .output import SequenceResult, frame_files, pending, progress_bar
 from .shot import Shot
 from .spec import ShotSpec
 
@@ -266,8 +266,8 @@ def render_on_cluster(spec: ShotSpec, output, spp: int | None = None, seed: int 
     spec = spec.absolute()
     shot = spec.build()
     try:
-        frames = shot.frames if frames is None else shot._check_frames(frames)
-        paths = frame_files(output, frames, _inputs(shot))
+        frames = shot.frames if frames is None else shot.check_frames(frames)
+        paths = frame_files(output, frames, shot.inputs())
     except BaseException:
         shot.close()
         raise
@@ -306,7 +306,7 @@ def render_on_cluster(spec: ShotSpec, output, spp: int | None = None, seed: int 
             shot.close()
             del shot
         client = starting.result()
-        bar = stack.enter_context(_bar(len(frames), len(result.skipped), progress))
+        bar = stack.enter_context(progress_bar(len(frames), len(result.skipped), progress))
         futures = {}
         try:
             client.run(_adopt, name, spec, prepared)

@@ -18,7 +18,7 @@ from ..fileio import IMAGE_EXTENSIONS, check_output, write_image
 from ..values import one_line
 from .sequence import frame_pattern
 
-__all__ = ["SequenceResult", "frame_files", "pending", "render_sequence"]
+__all__ = ["SequenceResult", "frame_files", "pending", "progress_bar", "render_sequence"]
 
 
 @dataclass
@@ -65,7 +65,8 @@ def pending(paths: dict[int, Path], resume: bool = True) -> list[int]:
     return [f for f, p in paths.items() if not (resume and p.is_file())]
 
 
-def _bar(total: int, done: int, progress: bool):
+def progress_bar(total: int, done: int, progress: bool):
+    """One tqdm bar for a shot's frames (``done`` of them already there)."""
     from tqdm import tqdm
 
     return tqdm(total=total, initial=done, unit="frame", desc="shot", disable=not progress,
@@ -113,11 +114,11 @@ def render_sequence(shot, output, spp: int | None = None, seed: int = 0, frames=
                              " load), not a Shot")
     if not isinstance(shot, Shot):
         raise ShadeEditError(f"shot must be a Shot or a ShotSpec, got {type(shot).__name__}")
-    frames = shot.frames if frames is None else shot._check_frames(frames)
-    paths = frame_files(output, frames, _inputs(shot))
+    frames = shot.frames if frames is None else shot.check_frames(frames)
+    paths = frame_files(output, frames, shot.inputs())
     todo = pending(paths, resume)
     result = SequenceResult(paths, skipped=[f for f in frames if f not in todo])
-    with _bar(len(frames), len(result.skipped), progress) as bar:
+    with progress_bar(len(frames), len(result.skipped), progress) as bar:
         try:
             for f in todo:
                 write_image(paths[f], shot.render(f, spp=spp, seed=seed))
@@ -127,13 +128,3 @@ def render_sequence(shot, output, spp: int | None = None, seed: int = 0, frames=
             shot.close()
     result.seconds = time.perf_counter() - start
     return result
-
-
-def _inputs(shot) -> list[Path]:
-    """Files the shot reads (an output may not overwrite them)."""
-    from ..fileio import scene_inputs
-
-    out = list(scene_inputs(shot.session.scene_path))
-    for seq in shot.meshes.values():
-        out += [Path(seq.name(f)) for f in seq.frames if seq.name(f) != f"frame {f}"]
-    return out

@@ -98,7 +98,7 @@ class Shot:
                 raise ShadeEditError(f"shape {shape!r} is not a mesh: it cannot take a mesh"
                                      " sequence")
             self.meshes[editable.id] = seq
-        self.frames = self._check_frames(frames)
+        self.frames = self.check_frames(frames)
         self.camera = CameraPath.still() if camera is None else camera
         if not isinstance(self.camera, CameraPath):
             raise ShadeEditError(f"camera must be a CameraPath, got {show(camera)}")
@@ -115,7 +115,8 @@ class Shot:
         self.frame: int | None = None
 
     # ------------------------------------------------------------ checks
-    def _check_frames(self, frames) -> list[int]:
+    def check_frames(self, frames) -> list[int]:
+        """``frames`` checked: whole numbers inside every sequence (None: the shot's own)."""
         if frames is None:
             if not self.meshes:
                 return [0]
@@ -248,6 +249,18 @@ class Shot:
                 poses.append((p, _normalize(np.asarray(n, np.float64))))
             self._probe[shape] = (poses, rigid_faces(editable.rest, editable.faces, poses))
         return self._probe[shape]
+
+    def inputs(self) -> list:
+        """The files the shot reads: the scene's and the mesh sequences' (an output may not
+        replace one of them)."""
+        from pathlib import Path
+
+        from ..fileio import scene_inputs
+
+        out = list(scene_inputs(self.session.scene_path))
+        for seq in self.meshes.values():
+            out += [Path(seq.name(f)) for f in seq.frames if seq.name(f) != f"frame {f}"]
+        return out
 
     # ------------------------------------------------------- prepared lookups
     def prepare(self, frame: int) -> None:

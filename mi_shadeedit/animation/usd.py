@@ -47,7 +47,7 @@ def _frames(shot, frames) -> list[int]:
     """The shot's frames to write, in increasing order (default: all of them)."""
     if frames is None:
         return sorted(set(shot.frames))
-    out = shot._check_frames(frames)
+    out = shot.check_frames(frames)
     outside = [f for f in out if f not in shot.frames]
     if outside:
         raise ShadeEditError(f"frame {outside[0]} is not in the shot (frames"
@@ -63,11 +63,6 @@ def _mesh(shot, shape):
         raise ShadeEditError(f"shot must be a Shot, got {type(shot).__name__}")
     return bake_mesh(shot.session, shape)
 
-
-def _inputs(shot) -> list[Path]:
-    from .output import _inputs as shot_inputs
-
-    return shot_inputs(shot)
 
 
 def _bar(total: int, progress: bool, desc: str):
@@ -155,7 +150,7 @@ def bake_usd(shot, path: str | os.PathLike, shape: str | None = None,
     from ..fileio import atomic_output, check_output
 
     m = _mesh(shot, shape)
-    out = check_output(path, inputs=_inputs(shot), kinds=USD_EXTENSIONS, what="path")
+    out = check_output(path, inputs=shot.inputs(), kinds=USD_EXTENSIONS, what="path")
     todo = _frames(shot, frames)
     Gf, Sdf, Tf, Usd, UsdGeom, Vt = _usd_modules()
     faces = np.ascontiguousarray(m.faces, np.int32)
@@ -254,7 +249,7 @@ def export_frames(shot, pattern: str | os.PathLike, shape: str | None = None,
         except OSError as e:
             raise ShadeEditError(f"cannot make the folder {one_line(str(folder))}:"
                                  f" {e.strerror or e}") from None
-    inputs = _inputs(shot)
+    inputs = shot.inputs()
     for p in paths:
         check_output(p, inputs=inputs, kinds=MESH_EXTENSIONS, what="pattern")
     try:
