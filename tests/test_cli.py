@@ -100,7 +100,7 @@ def test_progress_render_averages_passes():
 # ------------------------------------------------------------------------- bad input
 BAD_EDITS = {
     "malformed JSON": "{not json",
-    "wrong version": json.dumps({"version": 3, "edits": []}),
+    "wrong version": json.dumps({"version": 4, "edits": []}),
     "NaN coordinate": '{"version": 1, "edits": [{"type": "drag", "source": [NaN, 0, 1],'
                       ' "target": [0, 0, 1]}]}',
     "source off the surface": json.dumps({"version": 1, "edits": [
