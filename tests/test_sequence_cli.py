@@ -136,7 +136,7 @@ def test_bad_input_is_one_line_and_exit_2(figure, capsys, tmp_path_factory):
     out = str(folder / "bad" / "f_####.png")
     # A frame range out of the sequence, and one that is backwards.
     _one_line_exit_2(_args(folder, scene, "-o", out, "--frames", "4:9"), capsys,
-                     "frame 6", "not found", "hold frames 0..5")
+                     "frame 6", "outside the mesh sequence", "frames 0..5")
     _one_line_exit_2(_args(folder, scene, "-o", out, "--frames", "5:2"), capsys,
                      "comes before the first")
     _one_line_exit_2(_args(folder, scene, "-o", out, "--frames", "a:b"), capsys, "--frames")
@@ -163,9 +163,34 @@ def test_a_changed_or_missing_mesh_frame_is_one_line(figure, capsys):
     args = ["render-sequence", str(scene), "--meshes", str(folder / "body_####.ply"),
             "-o", str(folder / "x" / "f_####.png")]
     (folder / "body_0003.ply").unlink()
-    _one_line_exit_2([*args, "--frames", "1:4"], capsys, "frame 3", "not found")
+    _one_line_exit_2([*args, "--frames", "1:4"], capsys, "frame 3", "no mesh file")
     other, f2, _ = waving_figure(2, subdivisions=1)
     write_sequence(folder, other, f2, pattern="other_{frame:04d}.ply")
     (folder / "other_0001.ply").rename(folder / "body_0002.ply")  # another topology
     _one_line_exit_2([*args, "--frames", "0:2"], capsys, "body_0002.ply", "same topology")
     assert not (folder / "x").exists() or not list((folder / "x").iterdir())
+
+
+def test_a_subset_of_frames_renders_as_the_whole_shot(figure):
+    folder, scene = figure
+    assert main(_args(folder, scene, "-o", str(folder / "all" / "f_####.exr"),
+                      "--orbit", "90")) == 0
+    assert main(_args(folder, scene, "-o", str(folder / "some" / "f_####.exr"),
+                      "--orbit", "90", "--frames", "1:5:2")) == 0
+    some = sorted((folder / "some").iterdir())
+    assert [f.name for f in some] == ["f_0001.exr", "f_0003.exr", "f_0005.exr"]
+    for f in some:  # the same camera (the turntable spans the sequence) and the same lookups
+        assert np.array_equal(np.array(mi.Bitmap(str(f))),
+                              np.array(mi.Bitmap(str(folder / "all" / f.name))))
+
+
+def test_a_relative_pattern_beside_the_scene_reaches_the_workers(figure, monkeypatch,
+                                                                  tmp_path_factory):
+    folder, scene = figure
+    elsewhere = tmp_path_factory.mktemp("elsewhere")
+    monkeypatch.chdir(elsewhere)  # the pattern names files beside the scene, not here
+    args = ["render-sequence", str(scene), "--meshes", "body_####.ply", "--edits",
+            str(folder / "edits.json"), "--spp", "1", "--frames", "0:1", "--workers", "1",
+            "-o", "out/f_####.png"]
+    assert main(args) == 0
+    assert sorted(p.name for p in (elsewhere / "out").iterdir()) == ["f_0000.png", "f_0001.png"]

@@ -110,14 +110,17 @@ class CameraPath:
     def to_world(self, frame: float, frames, base: np.ndarray, center) -> np.ndarray | None:
         """The camera-to-world matrix at ``frame`` (None: the scene's camera as it is).
 
-        ``frames``: the shot's frames (a turntable spreads its turn over them); ``base``: the
+        ``frames``: the frames the shot spans (a turntable spreads its turn over their range,
+        whichever of them are rendered); ``base``: the
         scene camera's matrix; ``center``: what a turntable turns about (world).
         """
         if self.kind == "still":
             return None
         if self.kind == "turntable":
-            frames = list(frames)
-            t = (frame - frames[0]) / max(len(frames), 1)
+            # Over the frames' range, one step past the last (360: the loop closes).
+            frames = sorted(frames)
+            step = min(np.diff(frames)) if len(frames) > 1 else 1
+            t = (frame - frames[0]) / (frames[-1] - frames[0] + step)
             return orbit(base, center, math.radians(self.degrees * t), 0.0)
         return _look_at(*self._keyed(frame))
 

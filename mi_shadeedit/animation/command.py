@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import textwrap
+from pathlib import Path
 
 from ..errors import ShadeEditError
 from ..values import one_line, parse_number
@@ -21,9 +22,9 @@ atomically; a run again skips the frames already written. With --workers or --ad
 frames are rendered by the workers of a Dask cluster (a local one by default)."""
 
 EXAMPLE = """\
-example:
-  shadeedit render-sequence figure.xml --meshes 'frames/body_####.ply' --edits figure.json \\
-      --orbit 90 --spp 64 -o shot/frame_####.png --preview shot.gif"""
+example (the bundled animated scene; its files are found from any folder):
+  shadeedit render-sequence figure --meshes 'meshes/figure/body_####.ply' \\
+      --edits figure_edits.json --orbit 60 -o shot/frame_####.png --preview shot.gif"""
 
 
 def parse_frames(text: str) -> list[int]:
@@ -110,16 +111,27 @@ def cmd_render_sequence(args) -> None:
         write_preview([result.paths[f] for f in sorted(result.paths)], args.preview,
                       fps=args.fps)
         print(f"wrote {one_line(args.preview)} ({len(result.paths)} frames, {args.fps} fps)")
+    # A run again (resume) rewrites these only if frames were rendered now, or they are gone.
+    again = not args.no_resume and not result.rendered
     if args.usd:
         from .usd import bake_usd
 
-        bake_usd(shot, args.usd)
-        print(f"wrote {one_line(args.usd)} ({len(shot.frames)} time samples)")
+        if again and Path(args.usd).is_file():
+            print(f"{one_line(args.usd)} is there already (--no-resume writes it again)")
+        else:
+            bake_usd(shot, args.usd)
+            print(f"wrote {one_line(args.usd)} ({len(shot.frames)} time samples)")
     if args.export:
+        from .sequence import frame_pattern
         from .usd import export_frames
 
-        written = export_frames(shot, args.export)
-        print(f"wrote {one_line(args.export)} ({len(written)} mesh files)")
+        name, _, _ = frame_pattern(args.export, "--export")
+        todo = [f for f in shot.frames if args.no_resume or not Path(name(f)).is_file()]
+        if todo:
+            written = export_frames(shot, args.export, frames=todo)
+            print(f"wrote {one_line(args.export)} ({len(written)} mesh files)")
+        else:
+            print(f"{one_line(args.export)}: every frame's mesh is there already")
 
 
 def add_parser(sub, types) -> None:
@@ -137,9 +149,10 @@ def add_parser(sub, types) -> None:
     r.add_argument("--meshes", action="append", metavar="[SHAPE=]PATTERN",
                    help="a moving mesh's files, one per frame, e.g. 'frames/body_####.ply'"
                         " (SHAPE=: another shape than the default one; repeatable)")
-    r.add_argument("--frames", metavar="FIRST:LAST",
-                   help="frames to render, both included (default: every frame of the mesh"
-                        " files; without them, frame 0)")
+    r.add_argument("--frames", metavar="FIRST:LAST[:STEP]",
+                   help="frames to render: FIRST:LAST (both included), FIRST:LAST:STEP, or"
+                        " one frame (default: every frame of the mesh files; without them,"
+                        " frame 0)")
     r.add_argument("--rest", type=types["int"], metavar="FRAME",
                    help="the frame whose pose is the scene's mesh (default: the first)")
     r.add_argument("--edits", help="edit file (keys in a version 3 file animate the edits)")

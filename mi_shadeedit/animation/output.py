@@ -31,7 +31,8 @@ class SequenceResult:
     seconds: float = 0.0
 
     def __str__(self) -> str:
-        return (f"{len(self.rendered)} frames rendered, {len(self.skipped)} already there,"
+        n, k = len(self.rendered), len(self.skipped)
+        return (f"{n} frame{'s' * (n != 1)} rendered, {k} already there,"
                 f" in {self.seconds:.1f} s")
 
 

@@ -49,9 +49,10 @@ def frame_pattern(pattern: str, what: str = "pattern"):
             head, tail = text[: m.start()], text[m.end():]
             break
     else:
+        example = "frames/frame_####.png" if what in ("output", "-o") else "body_####.ply"
         raise ShadeEditError(
             f"{what} {one_line(text)} has no frame number: write it as ####, {{frame:04d}}"
-            " or %04d (e.g. body_####.ply)")
+            f" or %04d (e.g. {example})")
 
     def name(frame: int) -> str:
         digits = str(abs(frame)).zfill(width)

@@ -99,6 +99,10 @@ class Shot:
                                      " sequence")
             self.meshes[editable.id] = seq
         self.frames = self.check_frames(frames)
+        #: The frames the shot spans: its sequences' (all of them, whichever it renders: the
+        #: turntable turns and the lattices are checked over these), or its own.
+        self.span = (sorted(set.intersection(*(set(q.frames) for q in self.meshes.values())))
+                     if self.meshes else list(self.frames))
         self.camera = CameraPath.still() if camera is None else camera
         if not isinstance(self.camera, CameraPath):
             raise ShadeEditError(f"camera must be a CameraPath, got {show(camera)}")
@@ -135,8 +139,13 @@ class Shot:
         for shape, seq in self.meshes.items():
             missing = sorted(set(out) - set(seq.frames))
             if missing:
+                f, more = missing[0], f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+                if seq.frames[0] < f < seq.frames[-1]:
+                    raise ShadeEditError(
+                        f"frame {f} has no mesh file in the sequence of {shape!r}{more}: its"
+                        f" files hold frames {seq.frames[0]}..{seq.frames[-1]}, with gaps")
                 raise ShadeEditError(
-                    f"frame {missing[0]} is outside the mesh sequence of {shape!r} (frames"
+                    f"frame {f} is outside the mesh sequence of {shape!r}{more} (frames"
                     f" {seq.frames[0]}..{seq.frames[-1]})")
         return [int(f) for f in out]
 
@@ -216,7 +225,7 @@ class Shot:
         return lattice
 
     def _poses(self, shape: str) -> list:
-        """Poses the lattices are checked in: the :data:`PROBE_POSES` of the shot's frames
+        """Poses the lattices are checked in: the :data:`PROBE_POSES` of the shot's span
         that differ most from the rest pose and from each other (farthest-point order, by
         the largest vertex distance), object space, with Mitsuba's vertex normals; and the
         faces they all move rigidly (:func:`~mi_shadeedit.edits.carry.rigid_faces`)."""
@@ -228,11 +237,11 @@ class Shot:
             rng = np.random.default_rng(0)
             some = (np.arange(seq.vertex_count) if seq.vertex_count <= PROBE_VERTICES
                     else rng.choice(seq.vertex_count, PROBE_VERTICES, replace=False))
-            sampled = np.stack([seq.positions(f)[some] for f in self.frames])
+            sampled = np.stack([seq.positions(f)[some] for f in self.span])
             chosen = [sampled[0] * 0 + editable.rest[some]]  # the rest pose, checked anyway
             picks = []
-            far = np.full(len(self.frames), np.inf)
-            for _ in range(min(PROBE_POSES, len(self.frames))):
+            far = np.full(len(self.span), np.inf)
+            for _ in range(min(PROBE_POSES, len(self.span))):
                 far = np.minimum(far, np.abs(sampled - chosen[-1]).max(axis=(1, 2)))
                 i = int(np.argmax(far))
                 if far[i] <= 0:
@@ -241,7 +250,7 @@ class Shot:
                 chosen.append(sampled[i])
             poses = []
             for i in picks:
-                p, n = seq.pose(self.frames[i])
+                p, n = seq.pose(self.span[i])
                 if n is None:
                     n = angle_weighted_normals(p, editable.faces)
                     if editable.welds_seams:
@@ -310,7 +319,7 @@ class Shot:
             editable.show_pose(params, world, normals, self._located_for(shape, drags),
                                write_positions=n_obj is not None)
         session._write_lattices()
-        m = self.camera.to_world(frame, self.frames, self._base, self._center)
+        m = self.camera.to_world(frame, self.span, self._base, self._center)
         if m is not None:
             self._sensor_params["to_world"] = mi.ScalarTransform4f(m.astype(np.float32))
             self._sensor_params.update()

@@ -61,12 +61,15 @@ class ShotSpec:
 
     def absolute(self) -> ShotSpec:
         """The same spec with every file path absolute (for processes in other folders)."""
+        from ..session import _scene_file
+
         def a(p):
             return None if p is None else os.path.abspath(p) if os.path.exists(p) else p
 
-        return ShotSpec(a(self.scene), self.scene_params, self.variant, a(self.edits),
-                        tuple((s, os.path.abspath(p)) for s, p in self.meshes), self.frames,
-                        self.orbit, a(self.camera), self.rest, True)
+        scene = _scene_file(self.scene)  # a bundled scene's name: its file
+        meshes = tuple((s, os.path.abspath(_beside(p, scene))) for s, p in self.meshes)
+        return ShotSpec(str(scene.resolve()), self.scene_params, self.variant, a(self.edits),
+                        meshes, self.frames, self.orbit, a(self.camera), self.rest, True)
 
     def camera_path(self) -> CameraPath:
         if self.camera is not None and self.orbit is not None:
@@ -85,19 +88,14 @@ class ShotSpec:
         session = Session(self.scene, variant=self.variant, **dict(self.scene_params))
         if self.edits is not None:
             session.load_edits(self.edits)
-        from .sequence import frames_on_disk
-
-        meshes, rest = {}, self.rest
+        meshes = {}
         for shape, pattern in self.meshes:
+            # Every frame on disk, whichever the shot renders: a subset of frames renders
+            # as the whole shot does (its turntable and its lattices' poses).
             pattern = _beside(pattern, session.scene_path)
-            wanted = None
-            if self.frames is not None:  # read only the frames the shot needs, and the rest
-                first = frames_on_disk(pattern)[0] if self.rest is None else self.rest
-                rest = first
-                wanted = sorted({*self.frames, first})
-            meshes[session.editable(shape).id] = MeshSequence.from_pattern(pattern, wanted)
+            meshes[session.editable(shape).id] = MeshSequence.from_pattern(pattern)
         frames = None if self.frames is None else list(self.frames)
-        return Shot(session, meshes or None, frames, self.camera_path(), rest)
+        return Shot(session, meshes or None, frames, self.camera_path(), self.rest)
 
 
 def _beside(pattern: str, scene_path) -> str:
