@@ -501,7 +501,7 @@ def _run(args) -> int:
     except Exception as e:  # Mitsuba, Dr.Jit, the OS: one line, never a traceback
         signalled = _signalled(e)
         if isinstance(signalled, KeyboardInterrupt):
-            return _fail("interrupted; nothing was written", 130)
+            return _fail(getattr(args, "interrupted", "interrupted; nothing was written"), 130)
         if isinstance(signalled, Terminated):
             return _fail("terminated; nothing was written", 143)
         if os.environ.get("SHADEEDIT_DEBUG"):

@@ -9,7 +9,8 @@ import mi_shadeedit as se
 SCENES = sorted((ROOT / "scenes").glob("*.xml"))
 #: The edit file each shipped scene is shown with.
 EDITS = {"sphere.xml": "fig1_edits.json", "sphere_area.xml": "fig1_edits.json",
-         "spot.xml": "spot_edits.json", "knot_torus.xml": "knot_torus_edits.json"}
+         "spot.xml": "spot_edits.json", "knot_torus.xml": "knot_torus_edits.json",
+         "figure.xml": "figure_edits.json"}
 
 
 def test_every_scene_is_tested():

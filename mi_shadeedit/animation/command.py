@@ -90,19 +90,22 @@ def cmd_render_sequence(args) -> None:
         from .sequence import frame_pattern
 
         frame_pattern(args.export, "--export")
-    done = 0
     try:
         with _quiet_mitsuba():
             result = render_sequence(spec if farm else shot, args.output, spp=spp,
                                      seed=args.seed, resume=not args.no_resume,
                                      workers=args.workers, address=args.address)
-    except KeyboardInterrupt:
-        from .output import frame_files
+    except BaseException as e:
+        from ..cli import _signalled
 
-        paths = frame_files(args.output, shot.frames)
-        done = sum(p.is_file() for p in paths.values())
-        args.interrupted = (f"interrupted; {done} finished frame{'s' * (done != 1)} kept"
-                            " (run again to resume)")
+        # Ctrl-C, also as Dr.Jit re-raises it from inside a render: say what is kept.
+        if isinstance(_signalled(e), KeyboardInterrupt):
+            from .sequence import frame_pattern
+
+            name, _, _ = frame_pattern(args.output, "output")
+            done = sum(Path(name(f)).is_file() for f in shot.frames)
+            args.interrupted = (f"interrupted; {done} finished frame{'s' * (done != 1)} kept"
+                                " (run again to resume)")
         raise
     print(f"wrote {one_line(args.output)}: {result}")
     if args.preview:
