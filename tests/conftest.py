@@ -20,6 +20,28 @@ LIGHT = np.array([1.0, 1.5, -1.0])
 DISTANCE = 4.5
 
 
+@pytest.fixture(autouse=True)
+def _sigint_as_python_has_it():
+    """Ctrl-C handling as Python records it, in the OS too, before each test.
+
+    In one full run on a fresh clone, every test that interrupts a child process found the
+    children ignoring SIGINT (a child inherits an *ignored* signal), while this process still
+    reported Python's own handler: something earlier in the run had left SIGINT ignored or
+    blocked at the C level (not pinned down; not reproduced in isolation). Installing Python's
+    handler again and unblocking the signal gives every test the state a user's shell gives
+    the command.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        handler = signal.getsignal(signal.SIGINT)
+        signal.signal(signal.SIGINT, handler if callable(handler) or handler in (
+            signal.SIG_DFL, signal.SIG_IGN) else signal.default_int_handler)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    yield
+
+
 @pytest.fixture
 def small_session():
     """The paper's sphere at 96x96."""
