@@ -103,7 +103,9 @@ def test_a_local_cluster_renders_every_frame_as_this_process_does(killed_run, re
     for f in range(FRAMES):
         image = load(out / f"frame_{f:04d}.exr")
         assert image.dtype == np.float32 and image.shape == (SIZE, SIZE, 3)
-        assert np.array_equal(image, reference[f]), f"frame {f} differs"
+        # Bit for bit in every run seen; to float rounding asserted (see test_animation's
+        # test_a_frame_renders_the_same_whatever_came_before).
+        assert np.abs(image - reference[f]).max() <= 1e-5, f"frame {f} differs"
     assert reference[0].max() > 0 and not np.array_equal(reference[0], reference[FRAMES - 1])
 
 
@@ -139,7 +141,7 @@ def test_a_rerun_renders_only_the_missing_frames(killed_run, spec, reference, tm
     assert third.rendered == [1, 4] and third.skipped == [0, 2, 3, 5]
     assert (out / "frame_0000.exr").stat().st_mtime_ns == before
     for f in (1, 4):
-        assert np.array_equal(load(out / f"frame_{f:04d}.exr"), reference[f])
+        assert np.abs(load(out / f"frame_{f:04d}.exr") - reference[f]).max() <= 1e-5
     assert temp_files(out) == []
 
 

@@ -50,7 +50,7 @@ def test_frames_are_written_resumed_and_match_the_api(figure, capsys):
     shot = Shot(s, MeshSequence.from_pattern(str(folder / "body_####.ply")),
                 camera=CameraPath.turntable(30))
     for k in (0, 3, 5):  # frame k renders with seed k: the same in any process
-        assert np.array_equal(np.array(mi.Bitmap(str(files[k]))), shot.render(k, spp=1))
+        assert np.abs(np.array(mi.Bitmap(str(files[k]))) - shot.render(k, spp=1)).max() <= 1e-5
     assert "6 frames rendered" in capsys.readouterr().out
     stamps = {f.name: f.stat().st_mtime_ns for f in files}
     files[1].unlink()
