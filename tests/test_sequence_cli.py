@@ -95,8 +95,13 @@ def test_ctrl_c_keeps_the_finished_frames(figure):
     cmd = [sys.executable, "-m", "mi_shadeedit.cli", *_args(folder, scene, "-o",
                                                             str(out / "f_####.exr"))]
     cmd[cmd.index("--spp") + 1] = "512"
+    def default_sigint():  # as a shell starts it (see conftest._sigint_as_python_has_it)
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                            preexec_fn=default_sigint)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list(out.glob("f_*.exr")):
         time.sleep(0.05)
