@@ -38,6 +38,21 @@ BIG = ["--resolution", "768x768"]
 RESPONSE = 1.5
 
 
+
+def _as_a_shell_starts_it():
+    """In the child: SIGINT at its default and unblocked, as a shell starts a command (a full
+    run of the suite once left this process's children ignoring it; see conftest)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _popen(*args, **kwargs):
+    return subprocess.Popen(*args, preexec_fn=_as_a_shell_starts_it, **kwargs)
+
+
+def _run(*args, **kwargs):
+    return subprocess.run(*args, preexec_fn=_as_a_shell_starts_it, **kwargs)
+
 def visible_lines(err: str) -> list[str]:
     """The lines a terminal would show: what follows each line's last carriage return."""
     return [ln.rsplit("\r", 1)[-1].strip() for ln in err.split("\n") if ln.rsplit("\r", 1)[-1]
@@ -77,7 +92,7 @@ def startup_seconds(tmp_path_factory) -> float:
     """
     out = tmp_path_factory.mktemp("warm") / "warm.exr"
     t0 = time.monotonic()
-    warm = subprocess.run(_command("--spp", "1", "-o", str(out)), capture_output=True,
+    warm = _run(_command("--spp", "1", "-o", str(out)), capture_output=True,
                           text=True, timeout=300)
     assert warm.returncode == 0, warm.stderr
     return time.monotonic() - t0
@@ -92,7 +107,7 @@ def test_large_render_responds_within_a_second(tmp_path, startup_seconds, signum
     """768x768 at 1024 spp under path: the bar shows at once, a signal ends it at once."""
     out = tmp_path / "big.png"
     start = time.monotonic()
-    proc = subprocess.Popen(_command("--spp", "1024", "-o", str(out)), stderr=subprocess.PIPE,
+    proc = _popen(_command("--spp", "1024", "-o", str(out)), stderr=subprocess.PIPE,
                             stdout=subprocess.PIPE, cwd=tmp_path)
     reader = StderrReader(proc)
     try:
@@ -135,7 +150,7 @@ except fileio.Terminated:
 def test_sigterm_while_writing_leaves_nothing(tmp_path):
     out = tmp_path / "out.png"
     out.write_bytes(b"precious")
-    proc = subprocess.Popen([sys.executable, "-c", _BLOCKING_WRITER, str(out)],
+    proc = _popen([sys.executable, "-c", _BLOCKING_WRITER, str(out)],
                             stdout=subprocess.PIPE, text=True)
     try:
         tmp = proc.stdout.readline().strip()
@@ -233,7 +248,7 @@ def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
     """
     out = tmp_path / "out.png"
     for _ in range(3):  # again only if the signal came before Python ran (see above)
-        proc = subprocess.Popen([_console_script(), "render", "sphere", "--spp", "1024",
+        proc = _popen([_console_script(), "render", "sphere", "--spp", "1024",
                                  "-o", str(out)], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, cwd=tmp_path)
         try:
@@ -257,7 +272,7 @@ def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
 def test_the_start_up_hook_leaves_other_programs_alone():
     """The hook runs in every Python process of the environment: only the command changes."""
     code = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    r = _run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=60)
     assert r.stdout.strip() == "True", r.stderr
 
