@@ -4,14 +4,11 @@ The paper's sphere (the UV-sphere mesh of scenes/sphere.xml) at 64 x 64 on llvm_
 Targets are rendered with a hidden edit; every solve starts from the unedited sphere, whose
 highlight lies far (20 to 30 pixels) from the target's. PSNRs are measured on the pixels the
 object covers fully, with the result and the target rendered at the same 16 spp and seed, so
-that they compare the edits and not the pixel samples.
-
-Measured on this machine's 2 shared cores, 100 iterations per drag (pytest -s prints them):
-one hidden drag 55 dB (the residual's first guess alone: 30 dB) in 3 s, two 49 dB in 6 s,
-three 49 dB in 9 s; the analytic sphere 56 dB in 0.4 s; multi-view (two views, one under
-another light), the three views not used in the solve 47, 58 and 43 dB (max pixel error
-0.06). The whole file runs in about 30 s.
-"""
+that they compare the edits and not the pixel samples. The chain rule is checked against
+finite differences of the loss for a drag, a scale and a rotate on the UV sphere, on a coarse
+mesh whose lattices are solved, and on Mitsuba's analytic sphere. Hidden stacks with
+operators and real-like meshes: tests/test_inverse_recovery.py; bad inputs:
+tests/test_inverse_inputs.py. pytest -s prints what each solve reached and took."""
 
 import time
 
@@ -23,7 +20,9 @@ from conftest import SPHERE_XML
 
 import mi_shadeedit as se
 from mi_shadeedit import inverse as inv
+from mi_shadeedit.edits import Drag, Rotate, Scale
 from mi_shadeedit.errors import ShadeEditError
+from mi_shadeedit.inverse.problem import EVALUATED
 
 R = 64
 SPP = 16
@@ -100,7 +99,7 @@ def test_hidden_edit_is_recovered(count, tmp_path):
 
     # An ordinary edit stack: on the session, saved and loaded by a fresh session.
     assert len(res.edits) == count and list(s.edits.drags) == res.edits
-    assert len(res.history) == len(res.objective) == len(res.sigmas) == ITERATIONS * count
+    assert len(res.history) == len(res.objective) == len(res.sigmas) >= ITERATIONS * count
     s.save_edits(tmp_path / "solved.json")
     fresh = _session()
     fresh.load_edits(tmp_path / "solved.json")
@@ -216,43 +215,78 @@ def _ball_scene(tmp_path):
     return scene
 
 
-@pytest.mark.parametrize("kind", ["mesh", "analytic"])
-def test_chain_rule_gradient_matches_finite_differences(kind, tmp_path):
+def _edit(kind, a, b, surface):
+    size = surface.size
+    if kind == "drag":  # a third of the way
+        third = surface.project_np((0.7 * np.asarray(a) + 0.3 * np.asarray(b))[None])[0]
+        return Drag(a, tuple(third), radius=0.8)
+    if kind == "scale":
+        return Scale(b, 1.4, 0.5 * size)
+    return Rotate(b, 30.0, 0.5 * size)
+
+
+def _lumpy_scene(tmp_path):
+    """A coarse lumpy mesh (642 vertices): its lattices are solved (MeshProblem)."""
+    from meshscene import write_scene
+
+    from mi_shadeedit.geometry import generate
+
+    v, f, _ = generate.lumpy_sphere(3, amplitude=0.25, seed=3)
+    generate.write_obj(tmp_path / "lumpy.obj", v, f)
+    return write_scene(tmp_path, "lumpy.obj", name="lumpy", size=R)
+
+
+@pytest.mark.parametrize("edit", ["drag", "scale", "rotate"])
+@pytest.mark.parametrize("kind", ["mesh", "lattices", "analytic"])
+def test_chain_rule_gradient_matches_finite_differences(kind, edit, tmp_path):
     """dL/dtheta from Dr.Jit and the host's part of the chain = finite differences of L.
 
-    Mesh: Dr.Jit's dL/d(attributes) times the host's d(attributes)/d(theta). Analytic
-    sphere: Dr.Jit's dL/d(A, B, r) through the per-shading-point lookup, times the charts'
-    d(A, B)/d(u, v).
+    Mesh: Dr.Jit's dL/d(attributes) times the host's d(attributes)/d(theta); on a coarse
+    mesh ("lattices") also dL/d(lattice samples) from the material's table. Analytic
+    sphere: Dr.Jit's dL/d(packed edit record) through the per-shading-point lookup, times
+    the host's d(record)/d(theta). For a drag and both operators.
     """
-    s = _session() if kind == "mesh" else se.Session(_ball_scene(tmp_path), width=R, height=R)
+    from mi_shadeedit.inverse import problem as pb
+    from mi_shadeedit.inverse import solver as sv
+    from mi_shadeedit.inverse import targets as tg
+
+    scene = {"mesh": SPHERE_XML, "lattices": _lumpy_scene(tmp_path),
+             "analytic": _ball_scene(tmp_path)}[kind]
+    s = se.Session(scene, width=R, height=R)
     cam = s.camera((R, R))
     hidden = _hidden_drags(s, 1)
     _apply(s, hidden)
     target = s.render(spp=SPP, sensor=cam)
     s.undo()
-    solver = inv._Solver(s, [inv.Target(target, cam)], None, 2, None, None, 0)
+    key = sv.light_key(s.params)
+    views = tg.prepare_all(s, [inv.Target(target, cam)], s.editable(), key is not None)
+    renderer = sv.Renderer(s, s.editable(), views, 2, 0, None, None, key)
     a, b, _ = hidden[0]
+    start = s.editable().snap(_edit(edit, a, b, s.editable().surface))
 
     def problem(theta=None):
-        p = inv._problem(s, s.editable(), "wendland")
-        p.add(a, 0.7 * np.asarray(a) + 0.3 * np.asarray(b), 0.8)  # a third of the way
-        p.theta[:4] = [0.02, -0.01, 0.03, 0.01]
+        p = pb.problem(s, s.editable(), pixels=R * R if kind == "lattices" else 0)
+        p.add(start)
+        p.recenter()  # on a mesh: the lattices of the start's stack, as a stage begins
+        p.theta[:2] += [0.02, -0.01]  # off the chart's centre
         if theta is not None:
             p.theta = theta
         return p
 
     sigma, seed = 2.0, 3
-    saved = [(f, dr.flag(f)) for f in inv._EVALUATED]
+    saved = [(f, dr.flag(f)) for f in pb.EVALUATED]
     try:
         if kind == "analytic":
-            for f in inv._EVALUATED:
+            for f in pb.EVALUATED:
                 dr.set_flag(f, False)
         p = problem()
-        _, _, grad = solver.gradient(p, sigma, seed)
+        if kind == "lattices":
+            assert p.lattices and p.lattice is not None and len(p.points) > p.n_vertices
+        _, _, grad = renderer.gradient(p, sigma, seed)
 
         def loss(theta):
-            image = solver.render_all(problem(theta), seed)[0]
-            return solver.loss(solver.views[0], image, sigma)[0]
+            image = renderer.render_all(problem(theta), seed)[0]
+            return views[0].loss(image, sigma)[0]
 
         numeric = np.zeros_like(grad)
         for j in range(len(grad)):
@@ -264,7 +298,8 @@ def test_chain_rule_gradient_matches_finite_differences(kind, tmp_path):
             dr.set_flag(f, value)
         p.restore()
     cosine = grad @ numeric / (np.linalg.norm(grad) * np.linalg.norm(numeric))
-    print(f"\n{kind}: chain rule {grad}\n      numeric    {numeric}\n      cosine {cosine:.6f}")
+    print(f"\n{kind} {edit}: chain rule {grad}\n      numeric    {numeric}\n"
+          f"      cosine {cosine:.6f}")
     assert cosine > 0.999
     np.testing.assert_allclose(grad, numeric, rtol=0.02, atol=0.01 * np.abs(numeric).max())
 
@@ -285,7 +320,7 @@ def test_analytic_sphere_hidden_edit_is_recovered(tmp_path):
     got = inv.psnr(s.render(spp=SPP, sensor=cam), target, mask)
     print(f"\nanalytic sphere: {start:.1f} -> {got:.1f} dB in {seconds:.1f} s")
     assert got >= 35
-    assert all(dr.flag(f) for f in inv._EVALUATED)  # Dr.Jit's modes are back
+    assert all(dr.flag(f) for f in EVALUATED)  # Dr.Jit's modes are back
 
 
 def test_solve_without_push_leaves_the_session_as_it_was():
@@ -327,3 +362,28 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
     with pytest.raises(ShadeEditError, match="analytic shape needs a non-AD"):
         inv.solve(ball, [inv.Target(np.zeros((R, R, 3)), ball.camera((R, R)))],
                   integrator=se.load_dict({"type": "prb"}))
+
+
+def test_what_cannot_be_matched_is_said_and_drawn(tmp_path):
+    """A target with light the object does not have (a patch twice as bright as its
+    highlight): the notes say a shading edit cannot add it, and the residual picture shows it
+    red, where it is."""
+    s = _session()
+    cam = s.camera((R, R))
+    image = s.render(spp=SPP, sensor=cam)
+    target = image.copy()
+    target[40:46, 20:26] = 2 * image.max()  # brighter than anything the sphere shows
+    res = inv.solve(s, [inv.Target(target, cam)], edits=1, iterations=8, push=False,
+                    progress=False)
+    assert any("cannot add light" in n for n in res.notes), res.notes
+    assert len(res.views) == 1 and res.views[0].matched < 1
+    path = res.write_residual(tmp_path / "residual.png")
+    pixels = np.array(mi.Bitmap(str(path)))
+    assert pixels.shape == (R, 3 * R + 2, 3)
+    panel = pixels[:, 2 * R + 2:].astype(int)
+    red = (panel[..., 0] > 200) & (panel[..., 1] < 120)
+    ys, xs = np.nonzero(red)
+    assert len(ys) and 38 <= ys.mean() <= 48 and 18 <= xs.mean() <= 28  # the patch, in red
+    with pytest.raises(ShadeEditError, match="view must be 0 to 0"):
+        res.write_residual(tmp_path / "r.png", view=3)
+    assert s.edit_count == 0

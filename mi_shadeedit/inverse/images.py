@@ -1,0 +1,75 @@
+"""Image tools of the inverse edit: blur, the object's coverage of each pixel, PSNR, masks."""
+
+from __future__ import annotations
+
+import math
+
+import mitsuba as mi
+import numpy as np
+
+
+def blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur over the first two axes with zero padding (a self-adjoint operator)."""
+    if sigma <= 0:
+        return image
+    from scipy.ndimage import gaussian_filter
+
+    s = (sigma, sigma) + (0,) * (image.ndim - 2)
+    return gaussian_filter(image, s, mode="constant", truncate=3.0)
+
+
+def coverage(session, sensor: mi.Sensor | None = None, shape: str | None = None,
+             samples: int = 4) -> np.ndarray:
+    """The fraction of each pixel that the shape covers, ``(H, W)`` in [0, 1].
+
+    ``samples`` x ``samples`` rays per pixel, on a regular grid.
+    """
+    editable = session.editable(shape)
+    sensor = sensor or session.sensor
+    w, h = (int(v) for v in sensor.film().crop_size())
+    n = int(samples)
+    iy, ix, sy, sx = np.meshgrid(np.arange(h), np.arange(w), np.arange(n), np.arange(n),
+                                 indexing="ij")
+    px = ((ix + (sx + 0.5) / n) / w).ravel().astype(np.float32)
+    py = ((iy + (sy + 0.5) / n) / h).ravel().astype(np.float32)
+    ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(px, py), mi.Point2f(0.5))
+    si = session.scene.ray_intersect(ray)
+    hit = si.is_valid() & (si.shape == mi.ShapePtr(editable.shape))
+    return np.array(hit, bool).reshape(h, w, n * n).mean(axis=2)
+
+
+def psnr(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
+         peak: float | None = None) -> float:
+    """Peak signal-to-noise ratio (dB) of ``image`` against ``reference`` on ``mask``.
+
+    ``peak`` defaults to the reference's largest value on the mask.
+    """
+    a, b = np.asarray(image, np.float64), np.asarray(reference, np.float64)
+    m = np.ones(a.shape[:2], bool) if mask is None else np.asarray(mask, bool)
+    if peak is None:
+        peak = float(b[m].max())
+    mse = float(np.mean((a[m] - b[m]) ** 2))
+    return math.inf if mse == 0 else 10 * math.log10(peak**2 / mse)
+
+
+def highlight(image: np.ndarray, base: np.ndarray, mask: np.ndarray | None = None,
+              level: float = 0.5) -> np.ndarray:
+    """Where ``image`` rises above ``base`` by at least ``level`` of its largest rise.
+
+    The highlight of a render as a boolean ``(H, W)`` mask: with ``base`` the same object
+    without its specular part (or an unedited render), ``level=0.5`` is the region at half
+    maximum.
+    """
+    rise = (np.asarray(image, np.float64) - np.asarray(base, np.float64))
+    rise = rise.mean(axis=2) if rise.ndim == 3 else rise
+    if mask is not None:
+        rise = np.where(mask, rise, 0)
+    top = float(rise.max())
+    return rise >= level * top if top > 0 else np.zeros(rise.shape, bool)
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (1 where both are empty)."""
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    union = int((a | b).sum())
+    return 1.0 if union == 0 else int((a & b).sum()) / union

@@ -1,0 +1,561 @@
+r"""The solver: gradient descent on the edits' parameters through ``mi.render``.
+
+Each step renders every view once with gradients enabled on what the renderer reads of the
+edit (:mod:`.problem`), computes each view's loss and its image gradient on the host
+(:meth:`.targets.View.loss`), back-propagates ``dr.sum(image * dL_dimage)`` through the
+render, and chains to the edits' parameters. With the scene's ``direct`` integrator (the
+default where the scene has it) the integrator's own ``render`` is traced by Dr.Jit, so the
+gradient is exactly that of the image just rendered ("correlated"); ``mi.render`` itself
+re-renders its adjoint pass with a decorrelated seed (unbiased; the path for ``mi.ad``
+integrators such as ``prb``).
+
+The schedule, per edit added (each choice measured in ``BENCHMARKS.md``):
+
+1. **Global step.** Every solvable kind asked for proposes a few edits from the residual
+   (:meth:`.unknowns.Unknown.guesses`: a drag's B on the residual's peaks, A where the render
+   shows what B wants, three radii; operators on the current highlight); each is scored by
+   one render at the coarsest blur.
+2. **Several starts.** The best ``starts`` proposals (the best of each kind first) each
+   descend through the coarsest stage; the one with the lowest loss goes on.
+3. **Coarse to fine.** Stages of Gaussian-blurred losses, ``sigmas`` pixels down to 0 (a
+   highlight that must travel gives no gradient where it is not; blurred, it does), with
+   Adam, steps decaying within each stage, one render seed per stage, charts re-centred at
+   each stage. All the solved edits move together.
+4. **How many.** With ``edits=None`` edits are added while each removes at least
+   :data:`MIN_GAIN` of the loss (up to :data:`MAX_AUTO`); an edit that does not is dropped.
+5. **Polish.** With more than one edit, all of them descend once more through the two
+   finest stages.
+
+Mitsuba's analytic ``sphere`` differentiates through the BSDF's lookup loop only in Dr.Jit's
+evaluated mode, so the solve turns the symbolic loops, conditionals and calls off while it
+runs (and back on after), and renders correlated.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from pathlib import Path
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from ..edits import Edit
+from ..errors import ShadeEditError
+from ..values import MAX_SPP, number
+from .problem import EVALUATED, Problem, SphereProblem, problem
+from .report import Result, ViewReport, check_folder, check_plotting, notes
+from .residual import Residual
+from .targets import Strokes, Target, View, fill_defaults, prepare_all
+from .unknowns import SOLVABLE
+
+#: Default blur schedule, in pixels at 64 pixels across (scaled with the resolution).
+SIGMAS = (6.0, 3.0, 1.5, 0.0)
+#: Largest blur of a stage, in pixels at 64 pixels across.
+MAX_SIGMA = 16.0
+#: With ``edits=None``: most edits added, and the least fraction of the loss each must remove.
+MAX_AUTO = 4
+MIN_GAIN = 0.05
+#: With ``edits=None``: stop once every view matches to this PSNR (dB).
+GOOD_ENOUGH_DB = 50.0
+
+
+class Adam:
+    """Adam on a numpy parameter vector, with a per-step scale (the decay)."""
+
+    def __init__(self, lr: np.ndarray, b1: float = 0.9, b2: float = 0.999):
+        self.lr, self.b1, self.b2 = lr, b1, b2
+        self.m = np.zeros_like(lr)
+        self.v = np.zeros_like(lr)
+        self.t = 0
+
+    def step(self, grad: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        self.t += 1
+        self.m = self.b1 * self.m + (1 - self.b1) * grad
+        self.v = self.b2 * self.v + (1 - self.b2) * grad**2
+        m = self.m / (1 - self.b1**self.t)
+        v = self.v / (1 - self.b2**self.t)
+        return -scale * self.lr * m / (np.sqrt(v) + 1e-12)
+
+
+class Renderer:
+    """The views' renders, lights and losses; gradients through Dr.Jit."""
+
+    def __init__(self, session, editable, views: list[View], spp: int, seed: int,
+                 integrator, correlated, light_key):
+        self.session, self.editable, self.views = session, editable, views
+        self.params = session.params
+        self.spp, self.seed = spp, seed
+        self.analytic = not hasattr(editable, "field")
+        self.integrator = self._integrator(integrator)
+        from mitsuba.ad.integrators.common import ADIntegrator
+
+        ad = isinstance(self.integrator, ADIntegrator)
+        if (correlated or self.analytic) and ad:
+            why = "an analytic shape needs" if self.analytic else "correlated gradients need"
+            raise ShadeEditError(f"{why} a non-AD integrator (e.g. direct):"
+                                 f" {self.integrator.class_name()} differentiates in mi.render")
+        if self.analytic and correlated is False:
+            raise ShadeEditError("an analytic shape needs correlated gradients")
+        self.correlated = (not ad) if correlated is None else bool(correlated)
+        self.light_key = light_key
+        self._light_changed = False
+        if light_key is not None:
+            m = self.params[light_key].matrix
+            self._own_light = np.array(m, np.float64).reshape(4, 4).astype(np.float32)
+
+    def _integrator(self, integrator):
+        if integrator is not None:
+            return integrator
+        own = self.session.integrator
+        if own.class_name() == "DirectIntegrator":
+            return own
+        from ..loading import load_dict
+
+        # An analytic shape differentiates through a traced (correlated) render only.
+        return load_dict({"type": "direct" if self.analytic else "prb"})
+
+    def use_light(self, direction) -> None:
+        """Light the scene from ``direction`` (None: the scene's own light)."""
+        if direction is None:
+            if self._light_changed:
+                self.params[self.light_key] = mi.ScalarTransform4f(self._own_light)
+                self.params.update()
+                self._light_changed = False
+            return
+        d = np.asarray(direction, np.float64)
+        d = d / np.linalg.norm(d)
+        up = np.eye(3)[int(np.argmin(np.abs(d)))]
+        self.params[self.light_key] = mi.ScalarTransform4f().look_at(
+            origin=[0, 0, 0], target=d.tolist(), up=up.tolist())
+        self.params.update()
+        self._light_changed = True
+
+    def render(self, view: View, seed: int):
+        """The view's image, attached to the AD graph where the edit data has gradients."""
+        if self.correlated:
+            return self.integrator.render(self.session.scene, view.sensor, seed=seed,
+                                          spp=self.spp, develop=True, evaluate=False)
+        return mi.render(self.session.scene, self.params, sensor=view.sensor, spp=self.spp,
+                         seed=seed, integrator=self.integrator)
+
+    def render_all(self, problem: Problem, seed: int | None = None) -> list[np.ndarray]:
+        """Plain renders of every view (no gradients), ``(H, W, 3)`` float64."""
+        problem.apply(grad=False)
+        out = []
+        for view in self.views:
+            self.use_light(view.light)
+            out.append(np.array(self.render(view, self.seed if seed is None else seed),
+                                np.float64)[..., :3])
+            self.use_light(None)
+        return out
+
+    def losses(self, images, sigma: float) -> float:
+        return sum(v.loss(img, sigma)[0] for v, img in zip(self.views, images, strict=True))
+
+    def gradient(self, problem: Problem, sigma: float, seed: int):
+        """(objective, full-resolution loss, dL/dtheta) at the problem's parameters."""
+        handle = problem.apply(grad=True)
+        objective = fine = 0.0
+        for view in self.views:
+            self.use_light(view.light)
+            image = self.render(view, seed)
+            host = np.array(image, np.float64)
+            rgb = host[..., :3]
+            loss, g = view.loss(rgb, sigma)
+            objective += loss
+            fine += loss if sigma == 0 else view.loss(rgb, 0.0)[0]
+            full = np.zeros_like(host)
+            full[..., :3] = g
+            dr.backward(dr.sum(image * mi.TensorXf(full.astype(np.float32)), axis=None))
+            self.use_light(None)
+        return objective, fine, problem.gradient(handle)
+
+    def pick(self, index: int, pixel):
+        """The object-space point of the shape under ``pixel`` of view ``index`` (or None)."""
+        try:
+            hit = self.session.pick(*pixel, sensor=self.views[index].sensor,
+                                    shape=self.editable.id, nearest=True)
+        except ShadeEditError:
+            return None
+        return None if hit is None else np.asarray(hit.point)
+
+
+def light_key(params) -> str | None:
+    """The parameter key of the scene's directional emitter's transform, if any."""
+    for key in params.keys():
+        if key.endswith(".to_world"):
+            node = params.properties[key][2]
+            if isinstance(node, mi.Emitter) and node.class_name() == "DirectionalEmitter":
+                return key
+    return None
+
+
+# ---------------------------------------------------------------------- arguments
+def _integer(value, name: str, lo: int, hi: int) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ShadeEditError(f"{name} must be an integer {lo} to {hi}, got {value!r}")
+    return int(number(value, name, lo=lo, hi=hi, integer=True))
+
+
+def _flag(value, name: str, none: bool = False) -> bool | None:
+    if value is None and none:
+        return None
+    if not isinstance(value, bool | np.bool_):
+        raise ShadeEditError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _sigmas(value, resolution: int, start: bool) -> list[float]:
+    if value is None:
+        value = SIGMAS
+    if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
+        raise ShadeEditError(f"sigmas must be a sequence of blurs in pixels, got {value!r}")
+    value = list(value)
+    if not 1 <= len(value) <= 16:
+        raise ShadeEditError(f"sigmas must have 1 to 16 stages, got {len(value)}")
+    out = [number(s, "sigmas entry (pixels at 64 across)", lo=0, hi=MAX_SIGMA) for s in value]
+    if not start and out[0] == 0:
+        raise ShadeEditError(
+            "sigmas must begin with a blur > 0 (the coarsest stage: a highlight that must"
+            f" travel gives no gradient where it is not), e.g. {SIGMAS}; 0 alone refines a start")
+    return [s * resolution / 64 for s in out]
+
+
+def _kinds(value) -> tuple[str, ...]:
+    if isinstance(value, str):
+        value = (value,)
+    if not hasattr(value, "__iter__"):
+        raise ShadeEditError(f"kinds must be names of edit kinds, got {value!r}")
+    value = tuple(value)
+    if not value:
+        raise ShadeEditError("kinds must name at least one edit kind")
+    for k in value:
+        if k not in SOLVABLE:
+            raise ShadeEditError(f"kinds: {k!r} is not solvable; choose from {sorted(SOLVABLE)}")
+    return value
+
+
+def _start(value, editable) -> list[Edit]:
+    if value is None:
+        return []
+    if isinstance(value, Edit) or isinstance(value, str | bytes | dict) \
+            or not hasattr(value, "__iter__"):
+        raise ShadeEditError(f"start must be a list of edits, got {type(value).__name__}")
+    value = list(value)
+    if not 1 <= len(value) <= 16:
+        raise ShadeEditError(f"start must hold 1 to 16 edits, got {len(value)}")
+    out = []
+    for i, e in enumerate(value):
+        if not isinstance(e, Edit):
+            raise ShadeEditError(f"start[{i}] must be an edit (e.g. a Drag), got {e!r}")
+        if e.type not in SOLVABLE:
+            raise ShadeEditError(f"start[{i}]: a {e.type} is not solvable;"
+                                 f" choose from {sorted(SOLVABLE)}")
+        out.append(editable.snap(e))
+    return out
+
+
+def _count(edits, drags, start) -> int | None:
+    if drags is not None and edits is not None:
+        raise ShadeEditError("give edits or drags (its older name), not both")
+    value = edits if drags is None else drags
+    if start:
+        if value is not None and _integer(value, "edits", 1, 16) != len(start):
+            raise ShadeEditError(f"edits={value} but start holds {len(start)} edits")
+        return len(start)
+    return None if value is None else _integer(value, "edits", 1, 16)
+
+
+# ------------------------------------------------------------------------- solve
+def solve(
+    session,
+    targets: list[Target | Strokes],
+    shape: str | None = None,
+    edits: int | None = None,
+    kinds: tuple[str, ...] | str = ("drag",),
+    iterations: int = 40,
+    spp: int = 2,
+    sigmas: tuple[float, ...] | None = None,
+    start: list[Edit] | None = None,
+    starts: int = 2,
+    learning_rate: float = 1.0,
+    integrator: mi.Integrator | None = None,
+    correlated: bool | None = None,
+    push: bool = True,
+    progress: bool = True,
+    plot: str | Path | None = None,
+    seed: int = 0,
+    drags: int | None = None,
+) -> Result:
+    """Solve for edits whose render matches ``targets``; push them onto the session.
+
+    Parameters
+    ----------
+    session
+        The :class:`~mi_shadeedit.session.Session`; its current edits stay and the solved
+        ones go on top of them.
+    targets
+        A list of :class:`Target` images and/or :class:`Strokes`, from any cameras.
+    shape
+        The editable shape (a mesh, or Mitsuba's analytic sphere; default: the session's
+        default shape).
+    edits
+        How many edits to solve for (1 to 16), added one at a time; None: as many as help
+        (see :data:`MIN_GAIN`, :data:`MAX_AUTO`).
+    kinds
+        The edit kinds a new edit may be (``"drag"``, ``"scale"``, ``"rotate"``: any
+        registered in :data:`~.unknowns.SOLVABLE`); each added edit is the kind that
+        matches best.
+    iterations
+        Gradient steps per added edit, split evenly over the blur stages.
+    spp
+        Samples per pixel of each render in the solve (one seed per stage).
+    sigmas
+        Blur of each stage in pixels at 64 pixels across (0 to 16), coarse to fine (default
+        :data:`SIGMAS`); scaled with the targets' resolution.
+    start
+        Initial edits (e.g. rough ones made by hand) instead of the residual's guesses; then
+        the count is theirs.
+    starts
+        How many of the global step's best proposals descend through the first stage
+        before the best goes on (1 to 16).
+    learning_rate
+        Multiplies the default Adam step sizes (3% of the surface size for points, 0.05
+        for logarithms and angles).
+    integrator
+        Integrator of the solve's renders (default: the scene's if it is ``direct``, else
+        ``prb``).
+    correlated
+        Differentiate the very image each step rendered (the integrator's ``render`` traced
+        by Dr.Jit). False: ``mi.render``'s adjoint pass, which re-renders with a
+        decorrelated seed. Default: True for integrators that are not ``mi.ad`` ones.
+    push
+        Push the solved edits onto the session (one undo step each), once the solve has
+        finished with a finite result.
+    progress
+        Show a tqdm progress bar with the loss.
+    plot
+        Write the loss plot (PNG, matplotlib: the ``plot`` extra) there.
+    seed
+        Base seed of the renders (0 to 2**32 - 1).
+    drags
+        The older name of ``edits``.
+
+    Returns
+    -------
+    Result
+        The edits, the loss history, the renders before and after, what is left unmatched.
+    """
+    t0 = time.perf_counter()
+    editable = session.editable(shape)
+    start = _start(start, editable)
+    count = _count(edits, drags, start)
+    kinds = _kinds(kinds)
+    iterations = _integer(iterations, "iterations", 1, 100_000)
+    spp = _integer(spp, "spp", 1, MAX_SPP)
+    seed = _integer(seed, "seed", 0, 2**32 - 1)
+    starts = _integer(starts, "starts", 1, 16)
+    learning_rate = number(learning_rate, "learning_rate", lo=0, lo_open=True, hi=1e3)
+    push = _flag(push, "push")
+    progress = _flag(progress, "progress")
+    correlated = _flag(correlated, "correlated", none=True)
+    if integrator is not None and not isinstance(integrator, mi.Integrator):
+        raise ShadeEditError(
+            f"integrator must be a Mitsuba integrator, got {type(integrator).__name__}")
+    if plot is not None:
+        plot = check_folder(plot, "plot")
+        check_plotting()
+    key = light_key(session.params)
+    views = prepare_all(session, targets, editable, key is not None)
+    resolution = max(int(v.sensor.film().crop_size()[0]) for v in views)
+    stages = _sigmas(sigmas, resolution, bool(start))
+    renderer = Renderer(session, editable, views, spp, seed, integrator, correlated, key)
+    result = _Solve(session, editable, renderer, stages, iterations, starts, learning_rate,
+                    progress).run(count, kinds, start)
+    final = [e for e in result.edits]
+    if not (all(np.isfinite(result.history)) and result.history):
+        raise ShadeEditError("the solve did not reach a finite loss; nothing was pushed")
+    if push:
+        for e in final:
+            session.edit(e, shape=editable.id)
+    result.seconds = time.perf_counter() - t0
+    if plot is not None:
+        result.plot(plot)
+    return result
+
+
+class _Solve:
+    """One solve's schedule (see the module docstring)."""
+
+    def __init__(self, session, editable, renderer: Renderer, stages, iterations, starts,
+                 learning_rate, progress):
+        self.session, self.editable, self.renderer = session, editable, renderer
+        self.stages, self.starts, self.learning_rate = stages, starts, learning_rate
+        self.per_stage = [iterations // len(stages) + (i < iterations % len(stages))
+                          for i in range(len(stages))]
+        self.iterations, self.progress = iterations, progress
+        pixels = sum(float(v.coverage.sum()) for v in renderer.views)
+        self.problem = problem(session, editable, pixels)
+        self.result = Result([], editable.id)
+        self.kernel = editable.edits.default_kernel
+
+    def run(self, count, kinds, start) -> Result:
+        from tqdm import tqdm
+
+        r, p = self.renderer, self.problem
+        budget = (count or MAX_AUTO) * self.iterations + sum(self.per_stage[-2:])
+        self.bar = tqdm(total=budget, desc="inverse edit", disable=not self.progress,
+                        leave=False, unit="it")
+        flags = EVALUATED if isinstance(p, SphereProblem) else ()
+        saved = [(f, dr.flag(f)) for f in flags]
+        try:
+            for f in flags:
+                dr.set_flag(f, False)
+            images = before = r.render_all(p)
+            fill_defaults(r.views, images)
+            loss = r.losses(images, 0.0)
+            for k in range(count or MAX_AUTO):
+                if count is None and self._good_enough(images):
+                    break
+                kept = self._add(k, kinds, start[k] if start else None)
+                images = r.render_all(p)
+                new = r.losses(images, 0.0)
+                self.result.tried.append({"kind": p.unknowns[-1].kind, "before": loss,
+                                          "after": new, "kept": True})
+                if count is None and not new <= (1 - MIN_GAIN) * loss:
+                    p.theta, p.unknowns = kept
+                    self.result.tried[-1]["kept"] = False
+                    images = r.render_all(p)
+                    break
+                loss = new
+            if p.count > 1:
+                # All the edits together once more, at the finer blurs.
+                for stage in range(max(1, len(self.stages) - 2), len(self.stages)):
+                    self._stage(p.count, stage)
+                images = r.render_all(p)
+            self.result.edits = [self.editable.snap(e) for e in p.edits()]
+            self.result.views = [
+                ViewReport(v.kind, np.asarray(v.weights, np.float64),
+                           v.want if v.kind == "image"
+                           else np.broadcast_to(v.value, b.shape).copy(), b, a)
+                for v, b, a in zip(r.views, before, images, strict=True)]
+            self.result.notes = notes(self.result.views)
+        finally:
+            for f, value in saved:
+                dr.set_flag(f, value)
+            self.bar.close()
+            p.restore()
+            r.use_light(None)
+        return self.result
+
+    def _good_enough(self, images) -> bool:
+        from .images import psnr
+
+        for v, img in zip(self.renderer.views, images, strict=True):
+            if v.kind != "image":
+                return False
+            m = v.weights > 0
+            if psnr(img, v.want, m) < GOOD_ENOUGH_DB:
+                return False
+        return True
+
+    def _add(self, k: int, kinds, first: Edit | None):
+        """Add the ``k``-th edit (global step, several starts, coarse to fine); return the
+        problem's state before it, to drop it again."""
+        p, r = self.problem, self.renderer
+        kept = (p.theta.copy(), list(p.unknowns))
+        if first is not None:
+            candidates = [first]
+        else:
+            images = r.render_all(p)
+            residual = Residual(r.views, images, self.stages[0] / 2, r.pick,
+                                p.surface.size, fine=max(self.stages[0] / 6, 0.5))
+            candidates = self._global_step(residual, kinds)
+        if not candidates:
+            raise ShadeEditError("the residual shows nowhere to begin an edit (is the shape"
+                                 " seen fully in a view?)")
+        best = None
+        for edit in candidates:
+            p.theta, p.unknowns = kept[0].copy(), list(kept[1])
+            p.add(edit)
+            self._valid = (p.theta.copy(), list(p.unknowns))
+            self.result.start.append(edit)
+            self._stage(k, 0)
+            loss = r.losses(r.render_all(p), self.stages[0])
+            if best is None or loss < best[0]:
+                best = (loss, p.theta.copy(), list(p.unknowns), edit)
+            self.result.start.pop()
+        _, p.theta, p.unknowns, edit = best
+        self.result.start.append(edit)
+        for stage in range(1, len(self.stages)):
+            self._stage(k, stage)
+        return kept
+
+    def _global_step(self, residual: Residual, kinds) -> list[Edit]:
+        """The ``starts`` best proposals by one render each at the coarsest blur; the best
+        of each kind first."""
+        p, r = self.problem, self.renderer
+        scored = []
+        for kind in kinds:
+            for edit in SOLVABLE[kind].guesses(residual, self.kernel):
+                try:
+                    edit = self.editable.snap(edit)
+                    p.add(edit)
+                except ShadeEditError:
+                    continue
+                try:
+                    scored.append((r.losses(r.render_all(p), self.stages[0]), kind, edit))
+                finally:
+                    p.pop()
+        scored.sort(key=lambda s: s[0])
+        firsts = []
+        for kind in kinds:
+            firsts += [s for s in scored if s[1] == kind][:1]
+        firsts.sort(key=lambda s: s[0])
+        rest = [s for s in scored if s not in firsts]
+        return [s[2] for s in (firsts + rest)[:self.starts]]
+
+    def _stage(self, k: int, stage: int) -> None:
+        p, r = self.problem, self.renderer
+        count = self.per_stage[stage]
+        if count == 0:
+            return
+        sigma = self.stages[stage]
+        p.recenter()
+        # Finer stages take smaller steps: Adam's steps are as long whatever the gradient,
+        # and near the answer a long one jumps past it.
+        shrink = (sigma + 1) / (self.stages[0] + 1)
+        adam = Adam(p.rates() * self.learning_rate * shrink)
+        # One seed per stage: a deterministic descent within it, and no overfitting to one
+        # set of pixel samples over the whole solve.
+        stage_seed = (r.seed + 7919 * (k * len(self.stages) + stage + 1)) % 2**32
+        best = None
+        for i in range(count):
+            try:
+                objective, fine, grad = r.gradient(p, sigma, stage_seed)
+            except ShadeEditError:
+                # The step took an edit where the surface does not reach (its points on two
+                # parts of the mesh): back to the last place that worked, smaller steps.
+                p.theta, p.unknowns = self._valid[0].copy(), list(self._valid[1])
+                adam = Adam(p.rates() * self.learning_rate * shrink * 0.5 ** (1 + i % 4))
+                objective, fine, grad = r.gradient(p, sigma, stage_seed)
+            self._valid = (p.theta.copy(), list(p.unknowns))
+            if sigma == 0 and (best is None or fine < best[0]):
+                best = (fine, p.theta.copy(), list(p.unknowns))
+            if np.isfinite(grad).all():
+                # Cosine decay within a stage: long steps first, then settle (to 5%).
+                decay = 0.05 + 0.475 * (1 + math.cos(math.pi * i / max(count, 1)))
+                p.theta = p.theta + adam.step(grad, decay)
+                p.clamp()
+            self.result.objective.append(objective)
+            self.result.history.append(fine)
+            self.result.sigmas.append(sigma)
+            self.bar.update(1)
+            self.bar.set_postfix(loss=f"{fine:.3g}", sigma=f"{sigma:.3g}")
+        if best is not None:  # at full resolution: the best place it has been
+            _, p.theta, p.unknowns = best

@@ -1,0 +1,210 @@
+"""Every argument of inverse.solve, Target and Strokes is checked: a table of bad inputs.
+
+Each row must raise a ShadeEditError that names the argument, before any work that could
+change the session: afterwards the session has no edit and renders bit for bit as before
+(its scene parameters, light included, are its own again).
+"""
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SPHERE_XML
+
+import mi_shadeedit as se
+from mi_shadeedit import inverse as inv
+from mi_shadeedit.edits import Drag, Split
+from mi_shadeedit.errors import ShadeEditError
+
+R = 24
+
+
+@pytest.fixture(scope="module")
+def world():
+    s = se.Session(SPHERE_XML, width=R, height=R)
+    cam = s.camera((R, R))
+    image = s.render(spp=2, sensor=cam)
+    return s, cam, image, s.render(spp=2, sensor=cam)
+
+
+def _drag(s):
+    p = s.pick(R // 2, R // 2, sensor=s.camera((R, R))).point
+    q = s.pick(R // 2 + 3, R // 2 + 2, sensor=s.camera((R, R))).point
+    return Drag(p, q, radius=0.5)
+
+
+def T(image=None, **kw):
+    return lambda s, cam, img: [inv.Target(img if image is None else image, cam, **kw)]
+
+
+def S(mask=None, **kw):
+    def make(s, cam, img):
+        m = np.zeros((R, R), bool)
+        m[10:14, 10:14] = True
+        return [inv.Strokes(m if mask is None else mask, sensor=cam, **kw)]
+    return make
+
+
+GOOD = T()
+#: (name, what the message must say, targets maker, solve keyword arguments)
+CASES = [
+    # targets
+    ("no targets", "at least one", lambda s, c, i: [], {}),
+    ("a Target, not a list", "list of Target", lambda s, c, i: GOOD(s, c, i)[0], {}),
+    ("targets None", "list of Target", lambda s, c, i: None, {}),
+    ("targets a string", "list of Target", lambda s, c, i: "target.exr", {}),
+    ("a bare array", "Target or Strokes", lambda s, c, i: [i], {}),
+    # Target.image
+    ("channels-first image", "channels-first", T(np.zeros((3, R, R))), {}),
+    ("complex image", "real numbers", T(np.zeros((R, R, 3), complex)), {}),
+    ("object image", "real numbers", T(np.zeros((R, R, 3), object)), {}),
+    ("string image", "numbers", T("image.exr"), {}),
+    ("ragged image", "image", T([[1, 2], [3]]), {}),
+    ("1-D image", "(H, W, 3)", T(np.zeros(R)), {}),
+    ("4-D image", "(H, W, 3)", T(np.zeros((1, R, R, 3))), {}),
+    ("two channels", "(H, W, 3)", T(np.zeros((R, R, 2))), {}),
+    ("NaN image", "finite", T(np.full((R, R, 3), np.nan)), {}),
+    ("Inf image", "finite", T(np.full((R, R, 3), np.inf)), {}),
+    ("negative image", ">= 0", T(np.full((R, R, 3), -1.0)), {}),
+    ("wrong size for the sensor", "sensor renders", T(np.zeros((R + 8, R + 8, 3))), {}),
+    # Target.sensor, mask, weight, light
+    ("sensor a string", "sensor must be a Mitsuba sensor",
+     lambda s, c, i: [inv.Target(i, "camera")], {}),
+    ("mask of the wrong shape", "mask must be", T(mask=np.ones((R, R + 1))), {}),
+    ("empty mask", "covers no pixel", T(mask=np.zeros((R, R))), {}),
+    ("mask of strings", "mask", T(mask=np.full((R, R), "x")), {}),
+    ("NaN mask", "mask must be finite", T(mask=np.full((R, R), np.nan)), {}),
+    ("negative mask", "mask must be >= 0", T(mask=-np.ones((R, R))), {}),
+    ("weight 0", "weight", T(weight=0), {}),
+    ("weight -1", "weight", T(weight=-1), {}),
+    ("weight NaN", "weight", T(weight=math.nan), {}),
+    ("weight a string", "weight", T(weight="1"), {}),
+    ("weight True", "weight", T(weight=True), {}),
+    ("light a string", "light", T(light="up"), {}),
+    ("light of strings", "light", T(light=("1", "0", "0")), {}),
+    ("light zero", "non-zero direction", T(light=(0, 0, 0)), {}),
+    ("light of two numbers", "non-zero direction", T(light=(1, 0)), {}),
+    ("light NaN", "light", T(light=(math.nan, 0, 1)), {}),
+    # Strokes
+    ("strokes without a mask", "needs a mask", lambda s, c, i: [inv.Strokes(None)], {}),
+    ("strokes paint nothing", "paint no pixel", S(np.zeros((R, R), bool)), {}),
+    ("stroke mask 3-D", "stroke mask must be (H, W)", S(np.ones((R, R, 3))), {}),
+    ("stroke mask of strings", "stroke mask", S(np.full((R, R), "x")), {}),
+    ("stroke value a string", "stroke value", S(value="bright"), {}),
+    ("stroke value NaN", "stroke value must be finite", S(value=math.nan), {}),
+    ("stroke value negative", "stroke value must be >= 0", S(value=-0.5), {}),
+    ("stroke value wrong shape", "stroke value must be", S(value=np.ones((3, 5))), {}),
+    ("stroke sign 2", "sign", S(sign=2), {}),
+    ("stroke sign a string", "sign", S(sign="+"), {}),
+    ("stroke sign True", "sign", S(sign=True), {}),
+    ("stroke sign 0 without value", "need a value", S(sign=0), {}),
+    ("stroke light a string", "light", S(light="left"), {}),
+    # solve's own arguments
+    ("edits NaN", "edits", GOOD, {"edits": math.nan}),
+    ("edits 0", "edits", GOOD, {"edits": 0}),
+    ("edits 17", "edits", GOOD, {"edits": 17}),
+    ("edits a string", "edits", GOOD, {"edits": "2"}),
+    ("edits 1.5", "edits", GOOD, {"edits": 1.5}),
+    ("drags NaN", "edits", GOOD, {"drags": math.nan}),
+    ("edits and drags", "not both", GOOD, {"edits": 1, "drags": 1}),
+    ("kinds unknown", "not solvable", GOOD, {"kinds": ("bogus",)}),
+    ("kinds empty", "at least one", GOOD, {"kinds": ()}),
+    ("kinds a number", "kinds", GOOD, {"kinds": 3}),
+    ("iterations None", "iterations", GOOD, {"iterations": None}),
+    ("iterations 0", "iterations", GOOD, {"iterations": 0}),
+    ("iterations a string", "iterations", GOOD, {"iterations": "10"}),
+    ("iterations 1e9", "iterations", GOOD, {"iterations": 10**9}),
+    ("spp None", "spp", GOOD, {"spp": None}),
+    ("spp -1", "spp", GOOD, {"spp": -1}),
+    ("spp 1e9", "spp", GOOD, {"spp": 10**9}),
+    ("spp 2.5", "spp", GOOD, {"spp": 2.5}),
+    ("seed -1", "seed", GOOD, {"seed": -1}),
+    ("seed 2**32", "seed", GOOD, {"seed": 2**32}),
+    ("seed None", "seed", GOOD, {"seed": None}),
+    ("sigmas empty", "sigmas", GOOD, {"sigmas": ()}),
+    ("sigmas (0,)", "coarsest", GOOD, {"sigmas": (0,)}),
+    ("sigmas (-1,)", "sigmas", GOOD, {"sigmas": (-1,)}),
+    ("sigmas (nan,)", "sigmas", GOOD, {"sigmas": (math.nan,)}),
+    ("sigmas (1e6,)", "sigmas", GOOD, {"sigmas": (1e6,)}),
+    ("sigmas a string", "sigmas", GOOD, {"sigmas": "6,3"}),
+    ("sigmas of strings", "sigmas", GOOD, {"sigmas": ("6", "0")}),
+    ("start of strings", "start[0]", GOOD, {"start": ["x"]}),
+    ("start an edit, not a list", "list of edits", GOOD,
+     {"start": Drag((0, -1, 0), (0.1, -1, 0), radius=0.5)}),
+    ("start empty", "start", GOOD, {"start": []}),
+    ("start a split", "not solvable", GOOD,
+     {"start": [Split((0, -1, 0), (1, 0, 0), 0.3, 0.5)]}),
+    ("starts 0", "starts", GOOD, {"starts": 0}),
+    ("starts a string", "starts", GOOD, {"starts": "2"}),
+    ("learning_rate 0", "learning_rate", GOOD, {"learning_rate": 0}),
+    ("learning_rate NaN", "learning_rate", GOOD, {"learning_rate": math.nan}),
+    ("learning_rate a string", "learning_rate", GOOD, {"learning_rate": "fast"}),
+    ("integrator a string", "integrator", GOOD, {"integrator": "direct"}),
+    ("correlated a string", "correlated", GOOD, {"correlated": "yes"}),
+    ("push a string", "push", GOOD, {"push": "no"}),
+    ("progress 1", "progress", GOOD, {"progress": 1}),
+    ("plot into a missing folder", "does not exist", GOOD,
+     {"plot": "/nonexistent-folder/loss.png"}),
+    ("plot a folder", "is a folder", GOOD, {"plot": "/tmp"}),
+    ("plot a number", "plot path", GOOD, {"plot": 123}),
+    ("shape unknown", "nope", GOOD, {"shape": "nope"}),
+]
+
+
+@pytest.mark.parametrize("name, message, targets, kwargs", CASES, ids=[c[0] for c in CASES])
+def test_a_bad_input_is_a_shade_edit_error_and_changes_nothing(world, name, message, targets,
+                                                                 kwargs):
+    s, cam, image, before = world
+    with pytest.raises(ShadeEditError, match=re.escape(message)):
+        inv.solve(s, targets(s, cam, image), **{"iterations": 2, "progress": False, **kwargs})
+    assert s.edit_count == 0
+    assert np.array_equal(s.render(spp=2, sensor=cam), before)
+
+
+def test_a_start_with_another_count_is_refused(world):
+    s, cam, image, _ = world
+    with pytest.raises(ShadeEditError, match="start holds 1"):
+        inv.solve(s, [inv.Target(image, cam)], edits=2, start=[_drag(s)], progress=False)
+    assert s.edit_count == 0
+
+
+def test_nothing_is_pushed_when_the_solve_is_interrupted(world, monkeypatch):
+    """An error inside the descent (here: a render that fails) pushes nothing and gives the
+    scene its own edit data and light back."""
+    s, cam, image, before = world
+    from mi_shadeedit.inverse import solver
+
+    calls = {"n": 0}
+    real = solver.Renderer.gradient
+
+    def failing(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(solver.Renderer, "gradient", failing)
+    with pytest.raises(KeyboardInterrupt):
+        inv.solve(s, [inv.Target(image * 0.5, cam)], iterations=8, progress=False)
+    assert s.edit_count == 0
+    assert np.array_equal(s.render(spp=2, sensor=cam), before)
+
+
+def test_a_missing_plotting_library_is_named_before_the_solve(world, monkeypatch, tmp_path):
+    import builtins
+
+    s, cam, image, _ = world
+    real_import = builtins.__import__
+
+    def no_matplotlib(name, *a, **k):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError(name)
+        return real_import(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_matplotlib)
+    with pytest.raises(ShadeEditError, match=r"mi_shadeedit\[plot\]"):
+        inv.solve(s, [inv.Target(image, cam)], plot=tmp_path / "loss.png", progress=False)
+    assert s.edit_count == 0
+    assert not Path(tmp_path / "loss.png").exists()

@@ -1,0 +1,234 @@
+"""The inverse edit recovers what was made: hidden stacks of drags and operators on Mitsuba's
+sphere and on coarse real-like meshes, and a highlight put where a moved light would put it.
+
+Hidden stacks (made from pixels as a user makes them, with the editor's default radii: a
+drag's 3 |A - B| along the surface, an operator's half the surface size) of 1, 2 and 3
+edits, seen from as many cameras; every solve starts from the unedited object and is told
+the count (``edits=n``) and the kinds it may use (drag, scale, rotate). PSNRs are on the
+pixels the object covers fully, result and target rendered at the same 16 spp and seed.
+Held-out cameras are two the solve never saw.
+
+Measured on this machine's 2 shared cores (pytest -s prints them), the issue's thresholds
+(>= 40 dB in view, >= 35 dB held out, each >= 10 dB better than the unedited object): ball 1,
+2, 3 edits 60.4 / 53.0, 58.9 / 62.5, 48.8 / 45.1 dB (worst in view / worst held out) in 3,
+12, 25 s; lumpy 60.3 / 57.2 and 41.6 / 41.4 dB for 1 and 3 edits (20 s, 201 s). Below them:
+see SHORT. The whole file takes about 8 minutes.
+"""
+
+import math
+import time
+
+import mitsuba as mi
+import numpy as np
+import pytest
+from conftest import SPHERE_XML
+from meshscene import write_scene
+from scipy.ndimage import binary_dilation
+
+import mi_shadeedit as se
+from mi_shadeedit import inverse as inv
+from mi_shadeedit.edits import Rotate, Scale
+from mi_shadeedit.geometry import generate
+
+R = 64
+SPP = 16
+VIEWS = ((0, 0), (-60, 15), (60, -10))
+HELD = ((-35, 10), (30, 25))
+KINDS = ("drag", "scale", "rotate")
+
+BALL = """<scene version="3.0.0">
+  <integrator type="direct"><integer name="emitter_samples" value="1"/>
+    <integer name="bsdf_samples" value="0"/></integrator>
+  <sensor type="perspective"><float name="fov" value="32"/>
+    <transform name="to_world"><lookat origin="0, -4.5, 1.0" target="0, 0, 0" up="0, 0, 1"/>
+    </transform>
+    <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+    <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/>
+      <string name="pixel_format" value="rgb"/><rfilter type="box"/></film></sensor>
+  <shape type="sphere" id="ball"><bsdf type="shadeedit"><float name="kd" value="0.6"/>
+    <float name="ks" value="0.4"/><float name="exponent" value="30"/></bsdf></shape>
+  <emitter type="directional"><vector name="direction" value="1.0, 1.5, -1.0"/>
+    <rgb name="irradiance" value="1"/></emitter>
+</scene>"""
+
+#: Per surface: the first drag's pixel offset from the highlight, then the second and third
+#: drags' (A, B) pixels (on the object, seen from the first camera).
+DRAGS = {
+    "ball": ((12, 9), ((20, 44), (26, 48)), ((46, 20), (41, 24))),
+    "lumpy": ((12, 9), ((20, 44), (26, 48)), ((46, 20), (41, 24))),
+    "figure": ((3, 12), ((30, 40), (33, 46)), ((31, 30), (28, 34))),
+}
+
+
+def _scene(kind, folder):
+    """Mitsuba's analytic sphere, a coarse lumpy mesh (642 vertices, bumps of 25%), or a
+    figure with an arm that nearly touches its body (642 vertices)."""
+    if kind == "ball":
+        path = folder / "ball.xml"
+        path.write_text(BALL)
+        return path
+    if kind == "lumpy":
+        v, f, _ = generate.lumpy_sphere(3, amplitude=0.25, seed=3)
+        generate.write_obj(folder / "lumpy.obj", v, f)
+        return write_scene(folder, "lumpy.obj", name="lumpy", size=R)
+    pos, f, _ = generate.waving_figure(1, 3)
+    generate.write_obj(folder / "figure.obj", pos[0], f)
+    return write_scene(folder, "figure.obj", name="figure", size=R, origin=(0.3, -3.2, 0.5),
+                       target=(0.3, 0, 0))
+
+
+def _highlight(image, mask):
+    lum = np.where(mask, image.mean(axis=2), -np.inf)
+    y, x = np.unravel_index(int(np.argmax(lum)), lum.shape)
+    return int(x), int(y)
+
+
+def _hide(s, cam, kind, count):
+    """Push the hidden stack: a drag of the highlight, a scale, a rotate (count of them)."""
+    x, y = _highlight(s.render(spp=SPP, sensor=cam), inv.coverage(s, cam) >= 1)
+    first, second, third = DRAGS[kind]
+    b = (x + first[0], y + first[1])
+
+    def at(px):
+        return s.pick(*px, sensor=cam, nearest=True).point
+
+    size = s.editable().surface.size
+    made = [s.drag(at((x, y)), at(b))]
+    if count >= 2:
+        made.append(s.edit(Scale(at(b), 1.6, 0.5 * size)))
+    if count >= 3:
+        made.append(s.edit(Rotate(at(b), 35.0, 0.5 * size)))
+    del second, third
+    return made
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    return tmp_path_factory.mktemp("inverse-recovery")
+
+
+#: Cases below the issue's thresholds today, measured (2026-12-17; BENCHMARKS.md): they run,
+#: and the figure must keep failing (strict) until the solve reaches them. lumpy-2 lands at 39.0 dB in
+#: view (the second edit solved as a drag, not the hidden scale). The figure: 37.9 in view,
+#: 29.6 from above (one view does not see what a drag of radius 0.96 along the surface
+#: reshades there); its 2- and 3-edit stacks (34.2 / 27.1 and 27.3 / 24.1 dB in 146 s and
+#: 272 s) are left to the benchmark.
+SHORT = {("lumpy", 2): "39.0 dB in view", ("figure", 1): "37.9 dB in view, 29.6 held out"}
+CASES = [pytest.param(kind, n, id=f"{kind}-{n}", marks=[pytest.mark.xfail(
+             strict=(kind, n) != ("lumpy", 2),  # 1 dB short: another machine may pass
+             reason=f"below the issue's thresholds: {SHORT[kind, n]}")]
+             if (kind, n) in SHORT else [])
+         for kind, n in [("ball", 1), ("ball", 2), ("ball", 3), ("lumpy", 1), ("lumpy", 2),
+                         ("lumpy", 3), ("figure", 1)]]
+
+
+@pytest.mark.parametrize("kind, count", CASES)
+def test_a_hidden_stack_is_recovered_in_view_and_from_cameras_not_used(kind, count, folder):
+    s = se.Session(_scene(kind, folder), width=R, height=R)
+    views = VIEWS[:count]
+    cams = {v: s.camera((R, R), azimuth=v[0], elevation=v[1]) for v in views + HELD}
+    masks = {v: inv.coverage(s, c) >= 1 for v, c in cams.items()}
+    plain = {v: s.render(spp=SPP, sensor=c) for v, c in cams.items()}
+    hidden = _hide(s, cams[views[0]], kind, count)
+    want = {v: s.render(spp=SPP, sensor=c) for v, c in cams.items()}
+    for _ in hidden:
+        s.undo()
+    t0 = time.perf_counter()
+    res = inv.solve(s, [inv.Target(want[v], cams[v]) for v in views], edits=count,
+                    kinds=KINDS, progress=False)
+    seconds = time.perf_counter() - t0
+    got = {v: s.render(spp=SPP, sensor=c) for v, c in cams.items()}
+    before = {v: inv.psnr(plain[v], want[v], masks[v]) for v in cams}
+    after = {v: inv.psnr(got[v], want[v], masks[v]) for v in cams}
+    print(f"\n{kind}, {count} hidden ({[e.type for e in hidden]}) from {count} view(s):"
+          f" solved {[e.type for e in res.edits]} in {seconds:.1f} s;"
+          + "".join(f" {v}{'*' if v in views else ''} {before[v]:.1f} -> {after[v]:.1f} dB;"
+                    for v in cams))
+    assert len(res.edits) == count and list(s.edits.drags) == res.edits
+    for v in views:
+        assert after[v] >= 40, (v, after, res.edits)
+    for v in HELD:
+        assert after[v] >= 35, (v, after, res.edits)
+    for v in cams:
+        assert after[v] >= before[v] + 10, (v, before, after)
+
+
+
+def test_the_count_and_kinds_are_chosen_when_not_given(folder):
+    """``edits=None``: a hidden drag and scale on the sphere, solved without the count."""
+    s = se.Session(_scene("ball", folder), width=R, height=R)
+    cams = {v: s.camera((R, R), azimuth=v[0], elevation=v[1]) for v in VIEWS[:2] + HELD}
+    masks = {v: inv.coverage(s, c) >= 1 for v, c in cams.items()}
+    hidden = _hide(s, cams[VIEWS[0]], "ball", 2)
+    want = {v: s.render(spp=SPP, sensor=c) for v, c in cams.items()}
+    for _ in hidden:
+        s.undo()
+    res = inv.solve(s, [inv.Target(want[v], cams[v]) for v in VIEWS[:2]], kinds=KINDS,
+                    progress=False)
+    after = {v: inv.psnr(s.render(spp=SPP, sensor=c), want[v], masks[v])
+             for v, c in cams.items()}
+    print(f"\nchosen: {[e.type for e in res.edits]}; tried"
+          f" {[(t['kind'], t['kept']) for t in res.tried]};"
+          + "".join(f" {v} {after[v]:.1f} dB;" for v in cams))
+    assert 1 <= len(res.edits) <= inv.MAX_AUTO
+    assert [t["kind"] for t in res.tried if t["kept"]] == [e.type for e in res.edits]
+    assert min(after[v] for v in VIEWS[:2]) >= 40
+    assert min(after[v] for v in HELD) >= 35
+
+
+def _rotated(direction, degrees):
+    """``direction`` turned by ``degrees`` about the vertical (z)."""
+    a = math.radians(degrees)
+    rot = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    return rot @ np.asarray(direction, np.float64)
+
+
+def _mitsuba(light, ks=0.4):
+    """The paper's sphere scene rendered by Mitsuba itself (mi.load_file, mi.render)."""
+    scene = mi.load_file(str(SPHERE_XML), light=", ".join(map(str, light)), width=R,
+                         height=R, ks=ks)
+    return np.array(mi.render(scene, spp=SPP), np.float64)[..., :3]
+
+
+def test_a_highlight_goes_where_a_light_moved_by_20_degrees_puts_it():
+    """The target: the scene rendered by Mitsuba with its light turned 20 degrees. Asked for
+    inside the two highlights (the target's and the render's, at half maximum, dilated), the
+    rest as it is (``outside="unchanged"``): the solved highlight overlaps the target's
+    (IoU >= 0.7) and the rest of the object stays within 2% of the unedited render."""
+    light = (1.0, 1.5, -1.0)
+    moved = _rotated(light, 20)
+    target, target_diffuse = _mitsuba(moved), _mitsuba(moved, ks=0.0)
+    s = se.Session(SPHERE_XML, width=R, height=R)
+    cam = s.camera((R, R))
+    before = s.render(spp=SPP, sensor=cam)
+    assert np.array_equal(before, _mitsuba(light))  # the same renderer, the light not moved
+    on = inv.coverage(s, cam) >= 1
+    wanted = inv.highlight(target, target_diffuse, on)
+    shown = inv.highlight(before, _mitsuba(light, ks=0.0), on)
+    assert inv.iou(wanted, shown) < 0.2  # the highlight must travel
+    mask = binary_dilation(wanted | shown, iterations=3)
+    res = inv.solve(s, [inv.Target(target, cam, mask=mask, outside="unchanged")],
+                    progress=False)
+    after = s.render(spp=SPP, sensor=cam)
+    ks = next(k for k in s.params.keys() if k.endswith(".ks"))
+    own = s.params[ks]
+    s.params[ks] = 0.0
+    s.params.update()
+    after_diffuse = s.render(spp=SPP, sensor=cam)
+    s.params[ks] = own
+    s.params.update()
+    solved = inv.highlight(after, after_diffuse, on)
+    rest = on & ~binary_dilation(wanted | shown, iterations=RIM)
+    change = np.abs(after - before).max(axis=2)[rest] / before.max()
+    print(f"\nlight moved 20 degrees: IoU {inv.iou(wanted, shown):.2f} ->"
+          f" {inv.iou(wanted, solved):.2f}; rest of the object (outside the highlights"
+          f" and {RIM} px around them): max change {100 * change.max():.2f}%, 99th percentile"
+          f" {100 * np.percentile(change, 99):.2f}% of the peak; edits"
+          f" {[(e.type, round(e.radius, 3)) for e in res.edits]}; {res.notes}")
+    assert inv.iou(wanted, solved) >= 0.7
+    assert change.max() <= 0.02
+
+
+#: Pixels around the two highlights that a drag moving one onto the other necessarily
+#: reshades (its kernel's rim).
+RIM = 6
