@@ -86,8 +86,8 @@ def _renders_alone(s, targets, count: int, spp: int = 2) -> float:
 def run_solve(cfg: Config) -> Iterator[Row]:
     """Seconds of a solve: 1 drag 1 view 64², 2 drags 2 views at 64² and 128²."""
     register()
-    cases = cfg.pick([(1, 1, 64), (2, 2, 64), (2, 2, 128)], [(1, 1, 24), (2, 2, 24)])
-    iterations = cfg.pick(40, 4)
+    cases = cfg.pick([(1, 1, 64), (2, 2, 64), (2, 2, 128)], [(1, 1, 24)])
+    iterations = cfg.pick(24, 4)
     for drags, views, res in cases:
         runs, base, scores = [], [], {}
         for _ in range(max(cfg.repeats // 3, 1)):
@@ -115,14 +115,16 @@ def run_choices(cfg: Config) -> Iterator[Row]:
     """PSNR and seconds of the two-drag solve with parts of its schedule taken away."""
     register()
     res = cfg.pick(64, 24)
-    iterations = cfg.pick(40, 4)
+    iterations = cfg.pick(24, 4)
     variants = {
-        "default (2 starts, blur 6-3-1.5-0, 40 iterations)": {},
+        "default (2 starts, blur 6-3-1.5-0, 24 iterations)": {},
         "one start": {"starts": 1},
         "no coarse-to-fine (blur 1.5-0)": {"sigmas": (1.5, 0.0)},
         "half the iterations": {"iterations": max(iterations // 2, 2)},
         "twice the iterations": {"iterations": 2 * iterations},
     }
+    if cfg.smoke:  # proves the variants run: two of them
+        variants = dict(list(variants.items())[:2])
     for name, extra in variants.items():
         s, cams, want, masks, targets = _case(res, 2, 2)
         kwargs = {"edits": 2, "iterations": iterations, "progress": False, **extra}

@@ -27,7 +27,7 @@ from mi_shadeedit.inverse.problem import EVALUATED
 R = 64
 SPP = 16
 #: Gradient steps per drag in the hidden-edit solves.
-ITERATIONS = 100
+ITERATIONS = 24  # the default
 #: A second light direction (travelling), for a target lit differently.
 OTHER_LIGHT = (-1.0, 1.2, -0.6)
 
@@ -119,7 +119,7 @@ def test_highlight_stroke_moves_the_highlight_there():
     yy, xx = np.mgrid[0:R, 0:R]
     stroke = np.hypot(xx - 44, yy - 42) <= 3  # "highlight here", 27 pixels from the highlight
     assert not stroke[_highlight(before, mask)[::-1]]
-    res = inv.solve(s, [inv.Strokes(stroke)], iterations=40, progress=False)
+    res = inv.solve(s, [inv.Strokes(stroke)], edits=1, progress=False)
     after = s.render(spp=SPP, sensor=cam)
     x, y = _highlight(after, mask)
     print(f"\nhighlight {_highlight(before, mask)} -> {(x, y)}; stroke mean"
@@ -162,7 +162,7 @@ def test_darker_stroke_removes_the_highlight_from_it():
     x, y = _highlight(before)
     yy, xx = np.mgrid[0:R, 0:R]
     stroke = np.hypot(xx - x, yy - y) <= 4  # "darker here", on the highlight
-    inv.solve(s, [inv.Strokes(stroke, sign=-1)], iterations=40, progress=False)
+    inv.solve(s, [inv.Strokes(stroke, sign=-1)], edits=1, progress=False)
     after = s.render(spp=SPP, sensor=cam).mean(axis=2)
     # At most half as bright as before, on average over the stroke.
     assert after[stroke].mean() <= 0.55 * before.mean(axis=2)[stroke].mean()
@@ -188,7 +188,7 @@ def test_multi_view_solve_holds_in_views_not_used():
     t0 = time.perf_counter()
     targets = [inv.Target(want[used[0]], cams[used[0]]),
                inv.Target(want[used[1]], cams[used[1]], light=OTHER_LIGHT)]
-    res = inv.solve(s, targets, iterations=120, progress=True)
+    res = inv.solve(s, targets, edits=1, iterations=120, progress=True)
     seconds = time.perf_counter() - t0
     after = {v: inv.psnr(s.render(spp=SPP, sensor=cams[v]), want[v], masks[v]) for v in held}
     errors = {v: float(np.abs(s.render(spp=SPP, sensor=cams[v]) - want[v])[masks[v]].max())
@@ -315,7 +315,7 @@ def test_analytic_sphere_hidden_edit_is_recovered(tmp_path):
     s.undo()
     start = inv.psnr(s.render(spp=SPP, sensor=cam), target, mask)
     t0 = time.perf_counter()
-    inv.solve(s, [inv.Target(target, cam)], iterations=ITERATIONS, progress=False)
+    inv.solve(s, [inv.Target(target, cam)], edits=1, progress=False)
     seconds = time.perf_counter() - t0
     got = inv.psnr(s.render(spp=SPP, sensor=cam), target, mask)
     print(f"\nanalytic sphere: {start:.1f} -> {got:.1f} dB in {seconds:.1f} s")
@@ -333,8 +333,8 @@ def test_solve_without_push_leaves_the_session_as_it_was():
     target = s.render(spp=4, sensor=cam)
     s.undo()
     prb = se.load_dict({"type": "prb", "max_depth": 2})
-    res = inv.solve(s, [inv.Target(target, cam)], iterations=8, push=False, progress=False,
-                    integrator=prb)
+    res = inv.solve(s, [inv.Target(target, cam)], edits=1, iterations=8, push=False,
+                    progress=False, integrator=prb)
     assert len(res.edits) == 1 and len(s.edits) == 0
     assert np.array_equal(s.render(spp=4, sensor=cam), before)
     assert res.history[-1] < 0.7 * res.history[0]  # it descends
@@ -355,7 +355,7 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
         inv.solve(s, [np.zeros((R, R, 3))])
     with pytest.raises(ShadeEditError, match="finite"):  # a NaN target would solve to NaN
         inv.solve(s, [inv.Target(np.full((R, R, 3), np.nan), cam)])
-    with pytest.raises(ShadeEditError, match="target weight"):
+    with pytest.raises(ShadeEditError, match=r"targets\[0\] weight"):
         inv.solve(s, [inv.Target(np.zeros((R, R, 3)), cam, weight=-1)])
     assert s.edit_count == 0
     ball = se.Session(_ball_scene(tmp_path), width=R, height=R)
@@ -387,3 +387,17 @@ def test_what_cannot_be_matched_is_said_and_drawn(tmp_path):
     with pytest.raises(ShadeEditError, match="view must be 0 to 0"):
         res.write_residual(tmp_path / "r.png", view=3)
     assert s.edit_count == 0
+
+
+@pytest.mark.parametrize("shape", [(64, 64, 3), (40, 56), (128, 96, 3)])
+@pytest.mark.parametrize("sigma", [0.7, 1.5, 6.0])
+def test_the_blur_is_scipys_gaussian_with_zero_padding_and_self_adjoint(shape, sigma):
+    from scipy.ndimage import gaussian_filter
+
+    rng = np.random.default_rng(1)
+    a, b = rng.random(shape), rng.random(shape)
+    want = gaussian_filter(a, (sigma, sigma) + (0,) * (a.ndim - 2), mode="constant",
+                           truncate=3.0)
+    np.testing.assert_allclose(inv.blur(a, sigma), want, rtol=0, atol=1e-12)
+    assert abs(np.sum(inv.blur(a, sigma) * b) - np.sum(a * inv.blur(b, sigma))) < 1e-9
+    assert inv.blur(a, 0) is a

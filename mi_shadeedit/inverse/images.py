@@ -2,20 +2,39 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import mitsuba as mi
 import numpy as np
 
 
+@functools.lru_cache(maxsize=32)
+def _blur_matrix(n: int, sigma: float) -> np.ndarray:
+    """``(n, n)`` symmetric matrix of a 1D Gaussian blur with zero padding: the kernel
+    truncated at 3 sigma and normalised to sum 1 (scipy's ``gaussian_filter`` with
+    ``mode="constant", truncate=3.0``)."""
+    radius = int(3.0 * sigma + 0.5)
+    k = np.arange(-radius, radius + 1)
+    w = np.exp(-0.5 * (k / sigma) ** 2)
+    w /= w.sum()
+    offset = np.arange(n)[None, :] - np.arange(n)[:, None]
+    g = np.where(np.abs(offset) <= radius, w[np.clip(offset + radius, 0, 2 * radius)], 0.0)
+    g.flags.writeable = False
+    return g
+
+
 def blur(image: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian blur over the first two axes with zero padding (a self-adjoint operator)."""
+    """Gaussian blur over the first two axes with zero padding (a self-adjoint operator:
+    the same symmetric matrix on each side)."""
     if sigma <= 0:
         return image
-    from scipy.ndimage import gaussian_filter
-
-    s = (sigma, sigma) + (0,) * (image.ndim - 2)
-    return gaussian_filter(image, s, mode="constant", truncate=3.0)
+    image = np.asarray(image, np.float64)
+    gy = _blur_matrix(image.shape[0], float(sigma))
+    gx = _blur_matrix(image.shape[1], float(sigma))
+    if image.ndim == 2:
+        return gy @ image @ gx
+    return np.einsum("ij,jk...,kl->il...", gy, image, gx, optimize=True)
 
 
 def coverage(session, sensor: mi.Sensor | None = None, shape: str | None = None,

@@ -28,7 +28,6 @@ from ..edits import Edit
 from ..errors import ShadeEditError
 from .unknowns import Unknown, unknown
 
-
 #: The share of the gradient's weight (sum of |dL/d attribute| over the points) left out of
 #: the finite differences on a mesh: the points that carry least of it.
 GRADIENT_TAIL = 2e-3
@@ -113,8 +112,9 @@ class MeshProblem(Problem):
     sample table), as the session shows them.
 
     On a coarse mesh (:data:`VERTICES_PER_PIXEL`) the lattices' layout (which faces, at what
-    resolution) is the session's own for the stack being solved, made anew at the start of every stage (:meth:`recenter`); within a
-    stage their samples' values follow the edits at every step. Without them a coarse mesh
+    resolution) is the session's own for the stack being solved, made anew at the start of
+    every stage (:meth:`recenter`); within a stage their samples' values follow the edits at
+    every step. Without them a coarse mesh
     would be solved as the interpolation of its corners, which is not what it shows (31.9 dB
     apart on the 642-vertex figure).
     """

@@ -278,7 +278,7 @@ def solve(
     shape: str | None = None,
     edits: int | None = None,
     kinds: tuple[str, ...] | str = ("drag",),
-    iterations: int = 40,
+    iterations: int = 24,
     spp: int = 2,
     sigmas: tuple[float, ...] | None = None,
     start: list[Edit] | None = None,

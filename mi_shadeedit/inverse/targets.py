@@ -271,8 +271,6 @@ def fill_defaults(views: list[View], images: list[np.ndarray]) -> None:
     """What the views want that comes from the first render: the pixels outside a mask
     with ``outside="unchanged"`` (see :class:`Target`), default stroke values (see
     :class:`Strokes`)."""
-    from scipy.ndimage import distance_transform_edt, shift
-
     for view, img in zip(views, images, strict=True):
         if view.kind == "image" and view.outside == "unchanged":
             inside = view.mask[..., None] > 0
@@ -287,6 +285,8 @@ def fill_defaults(views: list[View], images: list[np.ndarray]) -> None:
             continue
         # The highlight as it looks now, its peak moved to the strokes' centroid, on the
         # strokes; where its core was, at most that (moved, not copied).
+        from scipy.ndimage import distance_transform_edt, shift
+
         lum = img.mean(axis=2)
         on = view.coverage >= 1
         peak = np.unravel_index(int(np.argmax(np.where(on, lum, -np.inf))), lum.shape)
