@@ -149,6 +149,8 @@ CASES = [
      {"plot": "/nonexistent-folder/loss.png"}),
     ("plot a folder", "is a folder", GOOD, {"plot": "/tmp"}),
     ("plot a number", "plot path", GOOD, {"plot": 123}),
+    ("plot not a PNG", "must end in .png", GOOD, {"plot": "/tmp/loss.xyz"}),
+    ("an unknown argument", "unknown argument 'itres'", GOOD, {"itres": 3}),
     ("shape unknown", "nope", GOOD, {"shape": "nope"}),
 ]
 
@@ -208,3 +210,26 @@ def test_a_missing_plotting_library_is_named_before_the_solve(world, monkeypatch
         inv.solve(s, [inv.Target(image, cam)], plot=tmp_path / "loss.png", progress=False)
     assert s.edit_count == 0
     assert not Path(tmp_path / "loss.png").exists()
+
+
+@pytest.mark.parametrize("session", [None, "sphere", 3])
+def test_solve_needs_a_session(world, session):
+    _, cam, image, _ = world
+    with pytest.raises(ShadeEditError, match="needs a Session"):
+        inv.solve(session, [inv.Target(image, cam)], progress=False)
+
+
+def test_the_image_tools_check_their_inputs(world):
+    s, cam, image, _ = world
+    with pytest.raises(ShadeEditError, match="one shape"):
+        inv.psnr(image, image[: R // 2])
+    with pytest.raises(ShadeEditError, match="psnr mask must be"):
+        inv.psnr(image, image, np.ones((3, 3), bool))
+    with pytest.raises(ShadeEditError, match="selects no pixel"):
+        inv.psnr(image, image, np.zeros((R, R), bool))
+    with pytest.raises(ShadeEditError, match="one shape"):
+        inv.highlight(image, image[:10])
+    with pytest.raises(ShadeEditError, match="one shape"):
+        inv.iou(np.ones((R, R), bool), np.ones((3, 3), bool))
+    with pytest.raises(ShadeEditError, match="needs a Session"):
+        inv.coverage(None)

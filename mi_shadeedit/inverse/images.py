@@ -8,6 +8,8 @@ import math
 import mitsuba as mi
 import numpy as np
 
+from ..errors import ShadeEditError
+
 
 @functools.lru_cache(maxsize=32)
 def _blur_matrix(n: int, sigma: float) -> np.ndarray:
@@ -43,6 +45,8 @@ def coverage(session, sensor: mi.Sensor | None = None, shape: str | None = None,
 
     ``samples`` x ``samples`` rays per pixel, on a regular grid.
     """
+    if not hasattr(session, "editable"):
+        raise ShadeEditError(f"coverage needs a Session, got {type(session).__name__}")
     editable = session.editable(shape)
     sensor = sensor or session.sensor
     w, h = (int(v) for v in sensor.film().crop_size())
@@ -64,7 +68,13 @@ def psnr(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = Non
     ``peak`` defaults to the reference's largest value on the mask.
     """
     a, b = np.asarray(image, np.float64), np.asarray(reference, np.float64)
+    if a.shape != b.shape or a.ndim not in (2, 3):
+        raise ShadeEditError(f"psnr needs two images of one shape, got {a.shape} and {b.shape}")
     m = np.ones(a.shape[:2], bool) if mask is None else np.asarray(mask, bool)
+    if m.shape != a.shape[:2]:
+        raise ShadeEditError(f"psnr mask must be {a.shape[:2]}, got {m.shape}")
+    if not m.any():
+        raise ShadeEditError("psnr mask selects no pixel")
     if peak is None:
         peak = float(b[m].max())
     mse = float(np.mean((a[m] - b[m]) ** 2))
@@ -79,7 +89,12 @@ def highlight(image: np.ndarray, base: np.ndarray, mask: np.ndarray | None = Non
     without its specular part (or an unedited render), ``level=0.5`` is the region at half
     maximum.
     """
-    rise = (np.asarray(image, np.float64) - np.asarray(base, np.float64))
+    image, base = np.asarray(image, np.float64), np.asarray(base, np.float64)
+    if image.shape != base.shape:
+        raise ShadeEditError(
+            f"highlight needs an image and a base of one shape, got {image.shape} and"
+            f" {base.shape}")
+    rise = image - base
     rise = rise.mean(axis=2) if rise.ndim == 3 else rise
     if mask is not None:
         rise = np.where(mask, rise, 0)
@@ -90,5 +105,7 @@ def highlight(image: np.ndarray, base: np.ndarray, mask: np.ndarray | None = Non
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     """Intersection over union of two boolean masks (1 where both are empty)."""
     a, b = np.asarray(a, bool), np.asarray(b, bool)
+    if a.shape != b.shape:
+        raise ShadeEditError(f"iou needs two masks of one shape, got {a.shape} and {b.shape}")
     union = int((a | b).sum())
     return 1.0 if union == 0 else int((a & b).sum()) / union

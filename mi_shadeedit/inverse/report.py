@@ -142,7 +142,10 @@ def notes(views: list[ViewReport]) -> list[str]:
                 f" the object shows ({float(want[brighter].max()):.3g} > {peak:.3g}): a shading"
                 " edit moves the shading that is there; it cannot add light")
         left = 1.0 - r.matched
-        if left > 0.05:
+        # Where the start already matched (to the renders' noise) nothing is "left".
+        start_error = float(np.sqrt(np.mean((r.want - r.before)[on] ** 2))) if on.any() else 0
+        matched_at_start = start_error <= 0.01 * max(float(want[on].max()), 1e-12)
+        if left > 0.05 and not matched_at_start:
             y, x = np.unravel_index(int(np.argmax(np.abs(residual))), residual.shape)
             out.append(f"view {i}: {100 * left:.0f}% of the difference is left; the largest"
                        f" at pixel ({x}, {y}), where the target is"
@@ -150,11 +153,14 @@ def notes(views: list[ViewReport]) -> list[str]:
     return out
 
 
-def check_folder(path, what: str) -> Path:
-    """``path`` as a Path whose folder exists (checked before any work is done)."""
+def check_folder(path, what: str, suffix: str = ".png") -> Path:
+    """``path`` as a Path whose folder exists and whose name ends in ``suffix`` (checked
+    before any work is done)."""
     if not isinstance(path, str | Path):
         raise ShadeEditError(f"{what} path must be a str or Path, got {type(path).__name__}")
     path = Path(path)
+    if path.suffix.lower() != suffix and not path.is_dir():
+        raise ShadeEditError(f"{what} path {str(path)!r} must end in {suffix}")
     if path.is_dir():
         raise ShadeEditError(f"{what} path {str(path)!r} is a folder; give a file name")
     if not path.parent.is_dir():

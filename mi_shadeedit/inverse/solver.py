@@ -291,6 +291,7 @@ def solve(
     plot: str | Path | None = None,
     seed: int = 0,
     drags: int | None = None,
+    **unexpected,
 ) -> Result:
     """Solve for edits whose render matches ``targets``; push them onto the session.
 
@@ -352,6 +353,13 @@ def solve(
         The edits, the loss history, the renders before and after, what is left unmatched.
     """
     t0 = time.perf_counter()
+    if unexpected:
+        raise ShadeEditError(f"solve got an unknown argument {next(iter(unexpected))!r}")
+    from ..session import Session
+
+    if not isinstance(session, Session):
+        raise ShadeEditError(
+            f"solve needs a Session (mi_shadeedit.Session), got {type(session).__name__}")
     editable = session.editable(shape)
     start = _start(start, editable)
     count = _count(edits, drags, start)
@@ -368,7 +376,7 @@ def solve(
         raise ShadeEditError(
             f"integrator must be a Mitsuba integrator, got {type(integrator).__name__}")
     if plot is not None:
-        plot = check_folder(plot, "plot")
+        plot = check_folder(plot, "plot", ".png")
         check_plotting()
     key = light_key(session.params)
     views = prepare_all(session, targets, editable, key is not None)
