@@ -22,22 +22,23 @@ DISTANCE = 4.5
 
 @pytest.fixture(autouse=True)
 def _sigint_as_python_has_it():
-    """Ctrl-C handling as Python records it, in the OS too, before each test.
+    """Ctrl-C handling as a user's shell gives a command in the foreground, before each test.
 
-    In one full run on a fresh clone, every test that interrupts a child process found the
-    children ignoring SIGINT (a child inherits an *ignored* signal), while this process still
-    reported Python's own handler: something earlier in the run had left SIGINT ignored or
-    blocked at the C level (not pinned down; not reproduced in isolation). Installing Python's
-    handler again and unblocking the signal gives every test the state a user's shell gives
-    the command.
+    A job started in the background by a non-interactive shell (``pytest ... &`` in a
+    script) starts with SIGINT *ignored* (POSIX), so Python installs no handler and every
+    test that sends SIGINT to itself or to a child sees nothing happen (the CLI rightly
+    leaves an ignored SIGINT ignored). This is what failed the SIGINT tests of fresh-clone
+    runs started that way (reproduced: ``bash -c 'pytest tests/test_signals.py & wait'``).
+    Python's own handler is installed (also over an ignored SIGINT) and the signal unblocked.
     """
     import signal
     import threading
 
     if threading.current_thread() is threading.main_thread():
         handler = signal.getsignal(signal.SIGINT)
-        signal.signal(signal.SIGINT, handler if callable(handler) or handler in (
-            signal.SIG_DFL, signal.SIG_IGN) else signal.default_int_handler)
+        if not callable(handler) or handler is signal.SIG_IGN:
+            handler = signal.default_int_handler
+        signal.signal(signal.SIGINT, handler)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     yield
 
