@@ -430,7 +430,7 @@ class _Solve:
             for k in range(count or MAX_AUTO):
                 if count is None and self._good_enough(images):
                     break
-                kept = self._add(k, kinds, start[k] if start else None)
+                kept = self._add(k, kinds, start[k] if start else None, images)
                 images = r.render_all(p)
                 new = r.losses(images, 0.0)
                 self.result.tried.append({"kind": p.unknowns[-1].kind, "before": loss,
@@ -472,7 +472,7 @@ class _Solve:
                 return False
         return True
 
-    def _add(self, k: int, kinds, first: Edit | None):
+    def _add(self, k: int, kinds, first: Edit | None, images):
         """Add the ``k``-th edit (global step, several starts, coarse to fine); return the
         problem's state before it, to drop it again."""
         p, r = self.problem, self.renderer
@@ -480,7 +480,6 @@ class _Solve:
         if first is not None:
             candidates = [first]
         else:
-            images = r.render_all(p)
             residual = Residual(r.views, images, self.stages[0] / 2, r.pick,
                                 p.surface.size, fine=max(self.stages[0] / 6, 0.5))
             candidates = self._global_step(residual, kinds)

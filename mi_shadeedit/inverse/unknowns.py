@@ -184,20 +184,51 @@ class DragUnknown(Unknown):
 
 
 class _OperatorUnknown(Unknown):
-    """An operator about a centre C in a chart, with log r and the operator's own value."""
+    """An operator about a centre C in a chart: ``(u_C, v_C, value, log r)``.
+
+    Subclasses name the record (``edit_type``), the field its value is (``field``), the map
+    between that field and its parameter (:meth:`to_value`, :meth:`to_parameter`) and the
+    values a new one tries (``tries``).
+    """
+
+    edit_type: ClassVar[type]
+    field: ClassVar[str]
+    tries: ClassVar[tuple[float, ...]]
 
     def _charts(self, edit):
         return [Chart(self.surface, edit.center)]
 
+    def _theta(self, edit):
+        return np.array([0, 0, self.to_parameter(getattr(edit, self.field)),
+                         math.log(edit.radius)])
+
+    def make(self, theta):
+        uc, vc, value, log_r = theta
+        return self.edit_type(self.charts[0].point(uc, vc), self.to_value(value),
+                              float(math.exp(log_r)), self.kernel, self.distance)
+
     def reach(self, edit):
         return np.asarray(edit.center), float(edit.radius), float(edit.max_step())
 
-    @staticmethod
-    def _centres(residual) -> list[tuple[int, tuple]]:
-        """(view index, C) on the current highlight of the view with the most to gain."""
+    @classmethod
+    def guesses(cls, residual, kernel):
+        """C on the current highlight of the view with the most to gain; each of ``tries``
+        with each of :data:`OPERATOR_RADII`."""
         vi = residual.ranked()[0]
         c = residual.pick(vi, residual.views[vi].highlight)
-        return [] if c is None else [(vi, tuple(c))]
+        if c is None:
+            return []
+        size = residual.surface_size
+        return [cls.edit_type(tuple(c), v, f * size, kernel) for v in cls.tries
+                for f in OPERATOR_RADII]
+
+    @staticmethod
+    def to_parameter(value: float) -> float:
+        raise NotImplementedError
+
+    @staticmethod
+    def to_value(parameter: float) -> float:
+        raise NotImplementedError
 
 
 @solvable
@@ -206,21 +237,15 @@ class ScaleUnknown(_OperatorUnknown):
 
     kind = "scale"
     names = ("u_C", "v_C", "log_s", "log_r")
+    edit_type, field, tries = Scale, "factor", SCALE_FACTORS
 
-    def _theta(self, edit):
-        return np.array([0, 0, math.log(edit.factor), math.log(edit.radius)])
+    @staticmethod
+    def to_parameter(value):
+        return math.log(value)
 
-    def make(self, theta):
-        uc, vc, log_s, log_r = theta
-        s = float(math.exp(min(max(log_s, -5.0), 5.0)))
-        return Scale(self.charts[0].point(uc, vc), s, float(math.exp(log_r)), self.kernel,
-                     self.distance)
-
-    @classmethod
-    def guesses(cls, residual, kernel):
-        size = residual.surface_size
-        return [Scale(c, s, f * size, kernel) for _, c in cls._centres(residual)
-                for s in SCALE_FACTORS for f in OPERATOR_RADII]
+    @staticmethod
+    def to_value(parameter):
+        return float(math.exp(min(max(parameter, -5.0), 5.0)))
 
 
 @solvable
@@ -229,21 +254,15 @@ class RotateUnknown(_OperatorUnknown):
 
     kind = "rotate"
     names = ("u_C", "v_C", "angle", "log_r")
+    edit_type, field, tries = Rotate, "angle", ANGLES
 
-    def _theta(self, edit):
-        return np.array([0, 0, math.radians(edit.angle), math.log(edit.radius)])
+    @staticmethod
+    def to_parameter(value):
+        return math.radians(value)
 
-    def make(self, theta):
-        uc, vc, angle, log_r = theta
-        degrees = float(np.clip(math.degrees(angle), -180, 180))
-        return Rotate(self.charts[0].point(uc, vc), degrees, float(math.exp(log_r)),
-                      self.kernel, self.distance)
-
-    @classmethod
-    def guesses(cls, residual, kernel):
-        size = residual.surface_size
-        return [Rotate(c, a, f * size, kernel) for _, c in cls._centres(residual)
-                for a in ANGLES for f in OPERATOR_RADII]
+    @staticmethod
+    def to_value(parameter):
+        return float(np.clip(math.degrees(parameter), -180, 180))
 
 
 def unknown(surface, edit: Edit) -> Unknown:
