@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 
@@ -59,14 +60,46 @@ def file_has_normals(filename) -> bool | None:
     return None
 
 
+def vertex_normals(world: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``(V, 3)`` float32 unit vertex normals by Mitsuba's rule, the same in every run.
+
+    Mitsuba's ``Mesh::recompute_vertex_normals`` adds each face's angle-weighted unit normal
+    into its corners with parallel float atomics: on a large mesh the order of the additions,
+    and so the last bits, change from run to run (3 of 20 updates at 81,920 faces, on 2
+    threads), and a frame rendered twice, or by two processes, would differ. Here the
+    faces' shares are one Dr.Jit kernel, as Mitsuba's, and their sums numpy's, in face order.
+    A vertex no face uses gets +z.
+    """
+    faces = np.asarray(faces, np.int64).reshape(-1, 3)
+    n_v = len(world)
+    if not len(faces):
+        return np.tile(np.float32([0, 0, 1]), (n_v, 1))
+    p = mi.Point3f(*(mi.Float(np.ascontiguousarray(world[:, i], np.float32))
+                     for i in range(3)))
+    c = [dr.gather(mi.Point3f, p, mi.UInt32(faces[:, k].astype(np.uint32))) for k in range(3)]
+    e = [c[1] - c[0], c[2] - c[1], c[0] - c[2]]  # edge k leaves corner k
+    n = dr.cross(e[0], -e[2])
+    area2 = dr.norm(n)
+    n = dr.select(area2 > 0, n / area2, 0.0)  # degenerate faces add nothing
+    # Corner k's angle, between edge k and edge k - 1 reversed (atan2: exact for slivers).
+    share = [n * dr.atan2(area2, -dr.dot(e[k], e[k - 1])) for k in range(3)]
+    corners = faces.T.ravel()
+    weights = np.concatenate([np.asarray(s, np.float64).T for s in share])
+    total = np.stack([np.bincount(corners, weights[:, i], minlength=n_v) for i in range(3)],
+                     axis=1)
+    length = np.linalg.norm(total, axis=1, keepdims=True)
+    out = np.divide(total, length, out=np.tile([0.0, 0.0, 1.0], (n_v, 1)), where=length > 0)
+    return out.astype(np.float32)
+
+
 def seam_welded_normals(world: np.ndarray, faces: np.ndarray, normals: np.ndarray
                         ) -> np.ndarray:
-    """Mitsuba's vertex normals, with the copies of a vertex split at a UV seam sharing one.
+    """Vertex normals, with the copies of a vertex split at a UV seam sharing one.
 
     Mitsuba computes the normals of a mesh whose file has none *after* splitting vertices at
     UV seams, so the two copies of a seam vertex get different normals (up to 45 degrees
     apart on Spot): a visible line. Their normal becomes the angle-weighted one (Mitsuba's
-    own rule) over all the faces at that position; every other vertex keeps Mitsuba's
+    own rule) over all the faces at that position; every other vertex keeps its
     normal bit for bit.
     """
     from .geometry.topology import angle_weighted_normals, weld
@@ -207,15 +240,17 @@ class EditableMesh(EditableShape):
         if (n_world is not None and "filename" in info.props and len(self.faces)
                 and file_has_normals(info.props["filename"]) is False
                 and np.isfinite(world).all()):
-            # Mitsuba computed these normals on the seam-split mesh: weld the seam copies, and
-            # shade with that from the start, edited or not. The mesh's own normals (its
-            # shading frame, the hemisphere tests) become those too.
-            welded = seam_welded_normals(world, self.faces, n_world)
-            self.welds_seams = not np.array_equal(welded, n_world)
-            if self.welds_seams:
-                n_weld = _normalize(welded).astype(np.float32)
-                params[self.key_normal] = mi.Float(n_weld.ravel())
-                params[f"{prefix}vertex_normals"] = mi.Float(n_weld.ravel())
+            # Mitsuba computed these normals, on the seam-split mesh: the same rule summed in a
+            # fixed order (Mitsuba's atomics change the last bits from run to run), with the
+            # seam copies welded; shaded with from the start, edited or not. The mesh's own
+            # normals (its shading frame, the hemisphere tests) become those too.
+            own = vertex_normals(world, self.faces)
+            welded = seam_welded_normals(world, self.faces, own)
+            self.welds_seams = not np.array_equal(welded, own)
+            n_new = welded.astype(np.float32)  # unit: Mitsuba's rule, or the welded one
+            if not np.array_equal(n_new, n_world.astype(np.float32)):
+                params[self.key_normal] = mi.Float(n_new.ravel())
+                params[f"{prefix}vertex_normals"] = mi.Float(n_new.ravel())
                 params.update()
                 n_world = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
                 self.rest_normals = _normalize(n_world @ self.to_world[:3, :3])
@@ -344,16 +379,17 @@ class EditableMesh(EditableShape):
 
     # ---------------------------------------------------------------- poses
     def pose_normals(self, params, world: np.ndarray) -> np.ndarray | None:
-        """Mitsuba's world vertex normals of this mesh with world ``positions`` (its own rule,
-        seams welded as at load; None for a flat-shaded mesh). Leaves those positions set."""
+        """World vertex normals of this mesh with world ``positions``: Mitsuba's rule, summed
+        in a fixed order (:func:`vertex_normals`), seams welded as at load; None for a
+        flat-shaded mesh. Leaves those positions set."""
         prefix = self.key_normal[: -len(NORMAL_ATTRIBUTE)]
         params[f"{prefix}vertex_positions"] = mi.Float(world.astype(np.float32).ravel())
         params.update()
         if self._rest_world[1] is None:
             return None
-        n = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
+        n = vertex_normals(world, self.faces)  # Mitsuba's rule, the same in every run
         if self.welds_seams:
-            n = _normalize(seam_welded_normals(world, self.faces, n))
+            n = seam_welded_normals(world, self.faces, n)
         return n
 
     def show_pose(self, params, world: np.ndarray, normals: np.ndarray | None,

@@ -187,16 +187,60 @@ def test_frames_render_without_compiling_kernels(figure):
 
 
 def test_a_frame_renders_the_same_whatever_came_before(figure):
+    import gc
+
+    gc.collect()  # earlier tests' scenes die now, not between the renders compared
     _, shot = _shot(figure, camera=CameraPath.turntable(90))
     first = shot.render(7, spp=2, seed=3)
     for k in (0, 12, 3):
         shot.render(k, spp=2, seed=3)
-    # To float rounding: in one fresh-clone run of the suite a frame differed in its last
-    # bits from the same frame reached another way (suspected: ties between two triangles'
-    # closest points on a shared edge, resolved by a BVH built in parallel).
-    assert np.abs(shot.render(7, spp=2, seed=3) - first).max() <= 1e-5
+    assert np.array_equal(shot.render(7, spp=2, seed=3), first)
+    # Another scene alive in the process: Mitsuba compiles its virtual calls (materials,
+    # emitters) over every instance alive, so the kernels change, and the last bits may
+    # (2e-7 seen). One process per scene, the command's and each worker's, is bit for bit
+    # (test_farm).
     _, other = _shot(figure, camera=CameraPath.turntable(90))
     assert np.abs(other.render(7, spp=2, seed=3) - first).max() <= 1e-5
+
+
+def test_pose_normals_follow_mitsubas_rule_and_are_the_same_every_time(tmp_path):
+    # Mitsuba sums a mesh's vertex normals with parallel float atomics: past ~50k faces
+    # their last bits change from update to update (seen: 3 of 20 at 81,920 faces), and
+    # so would a frame's pixels. The product's are Mitsuba's rule summed in a fixed order.
+    from mi_shadeedit.bsdf import NORMAL_ATTRIBUTE
+    from mi_shadeedit.editable import vertex_normals
+    from mi_shadeedit.geometry.generate import icosphere
+    from mi_shadeedit.geometry.meshio import write_ply
+    from mi_shadeedit.geometry.topology import angle_weighted_normals
+
+    p, f, _ = icosphere(6)  # 81,920 faces
+    p = p * (1 + 0.1 * np.sin(5 * p[:, :1]))
+    n = vertex_normals(p, f)
+    assert all(np.array_equal(vertex_normals(p, f), n) for _ in range(5))
+    assert np.abs(n - angle_weighted_normals(p, f)).max() < 1e-5  # the rule (float32 input)
+    mesh = mi.Mesh("m", len(p), len(f), has_vertex_normals=True)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(p.astype(np.float32).ravel())
+    params["faces"] = mi.UInt32(f.astype(np.uint32).ravel())
+    params.update()
+    mitsuba = np.array(params["vertex_normals"]).reshape(-1, 3)
+    assert np.abs(n - mitsuba).max() < 2e-5  # Mitsuba's own, to its float32 rounding
+
+    poses = np.stack([p * (1 + 0.05 * k, 1, 1) for k in range(3)])
+    write_ply(tmp_path / "rest.ply", poses[0], f, None)  # no normals: Mitsuba computes them
+    scene = ms.write_scene(tmp_path, tmp_path / "rest.ply", name="ball", size=16)
+    s = se.Session(scene)
+    a, b = (p[np.argmax(p @ np.array(d))] for d in ((0.3, -0.9, 0.3), (0.4, -0.8, 0.4)))
+    s.drag(tuple(a), tuple(b), radius=0.3)
+    shot = Shot(s, MeshSequence.from_arrays(poses, f))
+    key = f"{s.editable().key_normal[: -len(NORMAL_ATTRIBUTE)]}vertex_normals"
+    seen = []
+    for frame in (2, 1, 2):
+        shot.show(frame)
+        seen.append(np.array(s.params[key]).reshape(-1, 3))
+    assert np.array_equal(seen[0], seen[2])
+    assert np.array_equal(seen[0], vertex_normals(poses[2], f))
+    shot.close()
 
 
 # ------------------------------------------------------------------------ keyframes
