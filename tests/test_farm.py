@@ -1,9 +1,12 @@
-"""A shot rendered on a Dask cluster: the same files, bit for bit, as rendered here.
+"""A shot rendered on a Dask cluster: the same files, bit for bit, as one process renders.
 
 One small deforming mesh (an icosphere stretched and moved frame by frame) with one drag,
-24x24 pixels at 2 spp, written as EXR so floats compare exactly. A worker killed while frames
-are in flight costs nothing: its frames are rendered elsewhere, and the temporary file it was
-writing is removed.
+24x24 pixels at 2 spp, written as EXR so floats compare exactly. The reference is
+``shadeedit render-sequence`` in a process of its own, as a user runs it: a process holding
+one scene, as each worker does (Mitsuba compiles its virtual calls over the instances alive in
+the process, so a process holding several scenes, such as this one, may differ in the last
+bits). A worker killed while frames are in flight costs nothing: its frames are rendered
+elsewhere, and the temporary file it was writing is removed.
 """
 
 from __future__ import annotations
@@ -11,6 +14,8 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import subprocess
+import sys
 
 import meshscene as ms
 import numpy as np
@@ -52,13 +57,16 @@ def spec(tmp_path_factory) -> ShotSpec:
 
 
 @pytest.fixture(scope="module")
-def reference(spec) -> dict[int, np.ndarray]:
-    """Every frame rendered in this process."""
-    shot = spec.build()
-    try:
-        return {f: shot.render(f, SPP, SEED) for f in range(FRAMES)}
-    finally:
-        shot.close()
+def reference(spec, tmp_path_factory) -> dict[int, np.ndarray]:
+    """Every frame rendered by ``shadeedit render-sequence`` in one process of its own."""
+    out = tmp_path_factory.mktemp("one-process")
+    r = subprocess.run([sys.executable, "-m", "mi_shadeedit.cli", "render-sequence", spec.scene,
+                        "--meshes", spec.meshes[0][1], "--edits", spec.edits,
+                        "--spp", str(SPP), "--seed", str(SEED),
+                        "-o", str(out / "frame_####.exr")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return {f: load(out / f"frame_{f:04d}.exr") for f in range(FRAMES)}
 
 
 def temp_files(folder) -> list[str]:
@@ -103,9 +111,7 @@ def test_a_local_cluster_renders_every_frame_as_this_process_does(killed_run, re
     for f in range(FRAMES):
         image = load(out / f"frame_{f:04d}.exr")
         assert image.dtype == np.float32 and image.shape == (SIZE, SIZE, 3)
-        # Bit for bit in every run seen; to float rounding asserted (see test_animation's
-        # test_a_frame_renders_the_same_whatever_came_before).
-        assert np.abs(image - reference[f]).max() <= 1e-5, f"frame {f} differs"
+        assert np.array_equal(image, reference[f]), f"frame {f} differs"
     assert reference[0].max() > 0 and not np.array_equal(reference[0], reference[FRAMES - 1])
 
 
@@ -141,7 +147,7 @@ def test_a_rerun_renders_only_the_missing_frames(killed_run, spec, reference, tm
     assert third.rendered == [1, 4] and third.skipped == [0, 2, 3, 5]
     assert (out / "frame_0000.exr").stat().st_mtime_ns == before
     for f in (1, 4):
-        assert np.abs(load(out / f"frame_{f:04d}.exr") - reference[f]).max() <= 1e-5
+        assert np.array_equal(load(out / f"frame_{f:04d}.exr"), reference[f])
     assert temp_files(out) == []
 
 

@@ -9,11 +9,16 @@ them as they finish and moves one progress bar for the whole shot; so the image 
 reachable from the workers under the same paths (one machine, or a shared file system).
 
 Frame f renders with seed ``seed + f`` whichever worker renders it: for a scene whose film
-has a box filter (every bundled scene) the file is the image :meth:`Shot.render` gives in
-this process, bit for bit, at any Dr.Jit thread count. A wider filter (Mitsuba's default,
-``gaussian``) splats each sample into several pixels with float atomics, whose order changes
-from run to run once Dr.Jit uses more than one thread: images then differ in the last bits
-(about 1e-6), in one process as across processes.
+has a box filter (every bundled scene) the file is the one ``shadeedit render-sequence``
+writes in one process, bit for bit, at any Dr.Jit thread count. What it takes: each pose's
+vertex normals are summed in a fixed order (Mitsuba's atomics are not, on large meshes:
+:func:`~mi_shadeedit.editable.vertex_normals`), and the process holds that one scene, as each
+worker and the command do. Mitsuba compiles its virtual calls (materials, emitters) over every
+instance alive in the process, so a Python process that holds several scenes at once runs
+other kernels, and its frames may differ in the last bits (2e-7 seen). A wider filter
+(Mitsuba's default, ``gaussian``) splats each sample into several pixels with float atomics,
+whose order changes from run to run once Dr.Jit uses more than one thread: images then differ
+in the last bits (about 1e-6), in one process as across processes.
 
 Why Dask (``distributed``) rather than Ray: it is pure Python (about 2 MB installed against
 Ray's 81 MB wheel) and runs no extra daemons (Ray's raylet and GCS), which matters on a
@@ -69,6 +74,19 @@ DEFAULT_WORKERS = 2
 CONNECT_TIMEOUT = 5.0
 #: Deaths of workers a frame may see before the scheduler gives it up (Dask's default: 3).
 ALLOWED_FAILURES = 5
+
+#: Dask's own periodic work in a local cluster's processes, made rarer: its statistical
+#: profiler (every 10 ms, for a dashboard a farm does not open), the event loop's watchdog
+#: (20 ms), the GIL monitor and the system and memory monitors. Idle, a 1-worker cluster then
+#: costs 2% of a core instead of 12%, which a worker's frames otherwise lose (measured on 2
+#: cores; the workers pass it on to the processes they start).
+QUIET = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 # The shots this process has built, by plugin name: a worker keeps one per shot it renders.
 _SHOTS: dict[str, Shot] = {}
@@ -181,7 +199,7 @@ def _client(workers: int | None, address: str | None) -> Iterator[distributed.Cl
     # large numpy temporaries 5-10% slower to allocate.
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
-                          "distributed.nanny.pre-spawn-environ": environ}):
+                          "distributed.nanny.pre-spawn-environ": environ, **QUIET}):
         cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                            dashboard_address=None, silence_logs=logging.ERROR)
     try:
