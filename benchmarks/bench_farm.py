@@ -1,14 +1,20 @@
 """Farm: what rendering a shot through a local Dask cluster costs over rendering it in-process.
 
 The same frames of a deforming mesh (an icosphere stretched and moved frame by frame, one
-drag) are rendered (a) in this process by ``render_sequence`` and (b) by ``render_on_cluster``
-with 1 and with 2 worker processes, each run into an empty folder, interleaved. One worker
-measures the distribution itself (its process uses every core, as the single one does); two
-share this machine's two cores. The cluster's start-up
-(start and close of a 2-worker ``LocalCluster``, no shot) is timed on its own; the per-frame
+drag) are rendered by ``shadeedit render-sequence`` as a user runs it, each run a new process
+writing into an empty folder, interleaved: (a) in that one process and (b) with
+``--workers 1`` and ``--workers 2`` (a local Dask cluster). Both pay Python's start, the
+imports and the scene's load alike. One worker measures the distribution itself (its process
+uses every core, as the single one does); two share this machine's two cores. The cluster's
+start-up (start and close of a ``LocalCluster``, no shot) is timed on its own; the per-frame
 overhead is ``((cluster - start-up) - single) / N``. It holds every worker's own shot set-up
 (loading the scene and the sequence; the client locates the edit's lookups once, while the
 cluster starts, and hands them to the workers) and the scheduling of the tasks.
+
+Each run is a process of its own because a process's frames depend on what else it holds:
+Mitsuba compiles its virtual calls over the instances alive in the process, so a process
+that loaded the scene several times (as this one does) runs other kernels than a worker or
+the command, with another speed (15-35% here) and other last bits.
 
 On a machine with as many cores as workers the cluster has no cores to gain: Dr.Jit's
 threads already use them all in one process. What it buys is workers on other machines.
@@ -17,6 +23,8 @@ threads already use them all in one process. What it buys is workers on other ma
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -52,10 +60,19 @@ def _shot_files(folder: Path, frames: int, size: int, subdivisions: int):
                     meshes=((None, str(folder / "frame_####.ply")),))
 
 
-def _seconds(fn) -> float:
+def _command(spec, folder: Path, frames: int, size: int, spp: int, *more: str) -> float:
+    """Seconds of one ``shadeedit render-sequence`` process rendering the shot."""
+    args = [sys.executable, "-m", "mi_shadeedit.cli", "render-sequence", spec.scene,
+            "--meshes", spec.meshes[0][1], "--edits", spec.edits, "--spp", str(spp),
+            "--resolution", f"{size}x{size}", "--frames", f"0:{frames - 1}",
+            "-o", str(folder / "f_####.png"), *more]
     t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+    r = subprocess.run(args, capture_output=True, text=True)
+    seconds = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"render-sequence failed: {r.stderr.strip()[-500:]}")
+    shutil.rmtree(folder)
+    return seconds
 
 
 @benchmark(NAME, order=60)
@@ -63,34 +80,22 @@ def run(cfg: Config) -> Iterator[Row]:
     """s for N frames in one process and on a 2-worker local cluster; start-up; per frame."""
     register()
     from mi_shadeedit.animation import farm
-    from mi_shadeedit.animation.output import render_sequence
 
     frames = cfg.pick(32, 2)
     size = cfg.pick(256, 32)
     spp = cfg.pick(160, 1)
-    repeats = 1 if cfg.smoke else min(cfg.repeats, 2)
+    repeats = 1 if cfg.smoke else min(cfg.repeats, 3)
     with tempfile.TemporaryDirectory(prefix="shadeedit-bench-") as tmp:
         tmp = Path(tmp)
         spec = _shot_files(tmp, frames, size, cfg.pick(2, 1))
-        t0 = time.perf_counter()  # what each process pays once: build, the first frame's show
-        shot = spec.build()
-        shot.show(0)
-        setup = time.perf_counter() - t0
-        frame_s = median([_seconds(lambda f=f: shot.render(f, spp)) for f in range(1, frames)])
-        shot.close()
         single = []
         cluster = {w: [] for w in WORKERS}
         starts = {w: [] for w in WORKERS}
         for i in range(repeats):
-            out = tmp / f"single{i}"
-            single.append(_seconds(lambda out=out: render_sequence(
-                spec, str(out / "f_####.png"), spp=spp, progress=False)))
-            shutil.rmtree(out)
+            single.append(_command(spec, tmp / f"single{i}", frames, size, spp))
             for w in WORKERS:
-                out = tmp / f"cluster{w}-{i}"
-                cluster[w].append(_seconds(lambda out=out, w=w: farm.render_on_cluster(
-                    spec, str(out / "f_####.png"), spp=spp, progress=False, workers=w)))
-                shutil.rmtree(out)
+                cluster[w].append(_command(spec, tmp / f"cluster{w}-{i}", frames, size, spp,
+                                           "--workers", str(w)))
                 with farm._quiet():
                     t0 = time.perf_counter()
                     with farm._client(w, None):
@@ -104,8 +109,7 @@ def run(cfg: Config) -> Iterator[Row]:
             "workers": w,
             "mesh": f"icosphere({cfg.pick(2, 1)}), one drag (radius 0.6)",
             "startup_s": startup,
-            "shot_setup_s": setup,
-            "frame_in_process_s": frame_s,
+            "one_process_per_frame_s": t_ref / frames,
             "per_frame_overhead_s": per_frame,
         }
         yield Row(NAME, f"{frames} frames {size}x{size} {spp} spp, {w} worker(s)", "s", t,
@@ -114,5 +118,5 @@ def run(cfg: Config) -> Iterator[Row]:
                   target="<= 1.10 x one process" if w == 1 and not cfg.smoke else "",
                   met=(t / t_ref <= 1.10) if w == 1 and not cfg.smoke else None, info=info)
         yield Row(NAME, f"{w} worker(s): start-up, and overhead per frame", "s", per_frame,
-                  [per_frame], ratio=per_frame / frame_s if frame_s else float("nan"),
-                  ratio_label="x a frame's render", info=info)
+                  [per_frame], ratio=per_frame * frames / t_ref,
+                  ratio_label="x a frame in one process", info=info)
