@@ -178,7 +178,8 @@ def add_parser(sub, types) -> None:
                         " (e.g. tcp://10.0.0.5:8786)")
     r.add_argument("--preview", metavar="FILE", help="also write a preview: .gif or .mp4")
     r.add_argument("--fps", type=types["fps"], default=12,
-                   help="the preview's frames per second (default: 12)")
+                   help="the preview's frames per second (default: 12; a --usd file keeps 24"
+                        " time codes a second, one per frame)")
     r.add_argument("--usd", metavar="FILE",
                    help="also bake the edited mesh to USD (.usd, .usda, .usdc): points and"
                         " edited normals as time samples")

@@ -168,7 +168,8 @@ class MeshSequence:
         paths = {f: Path(name(f)) for f in frames}
         missing = [f for f in frames if not paths[f].is_file()]
         if missing:
-            more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+            more = (f" (and {len(missing) - 1} more file{'s' * (len(missing) > 2)})"
+                    if len(missing) > 1 else "")
             try:
                 found = frames_on_disk(pattern)
                 have = f"; the files found hold frames {found[0]}..{found[-1]}"

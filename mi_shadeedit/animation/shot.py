@@ -139,13 +139,15 @@ class Shot:
         for shape, seq in self.meshes.items():
             missing = sorted(set(out) - set(seq.frames))
             if missing:
-                f, more = missing[0], f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+                f = missing[0]
+                more = (f" (and {len(missing) - 1} more frame{'s' * (len(missing) > 2)})"
+                        if len(missing) > 1 else "")
                 if seq.frames[0] < f < seq.frames[-1]:
                     raise ShadeEditError(
-                        f"frame {f} has no mesh file in the sequence of {shape!r}{more}: its"
+                        f"frame {f}{more} has no mesh file in the sequence of {shape!r}: its"
                         f" files hold frames {seq.frames[0]}..{seq.frames[-1]}, with gaps")
                 raise ShadeEditError(
-                    f"frame {f} is outside the mesh sequence of {shape!r}{more} (frames"
+                    f"frame {f}{more} is outside the mesh sequence of {shape!r} (frames"
                     f" {seq.frames[0]}..{seq.frames[-1]})")
         return [int(f) for f in out]
 
