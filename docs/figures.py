@@ -8,6 +8,9 @@
 - ``docs/operators.png``: the highlight operators on the sphere's circular highlight (top:
   unedited, scaled, split, squared; bottom: a drag's ellipse, rotated by 45, 90 and -45
   degrees).
+- ``docs/inverse.png``: the inverse edit's residual picture (``Result.write_residual``): a
+  target rendered by Mitsuba with another material (Phong exponent 12 instead of 30), the
+  solved scale, and what is left (red: the target is brighter, blue: darker).
 - ``docs/figure.png``, ``docs/figure.gif``: the waving figure's shot (``scenes/figure.xml``
   with ``scenes/figure_edits.json``, a 60-degree turntable): frames 0, 6, 12 and 18 unedited
   and edited, and the edited shot as a GIF (through ``shadeedit render-sequence``).
@@ -100,6 +103,20 @@ def operators() -> None:
     write_image(DOCS / "operators.png", np.concatenate([upper, gap, lower], axis=0))
 
 
+def inverse() -> None:
+    import mitsuba as mi
+
+    from mi_shadeedit import inverse as inv
+
+    size, xml = 128, str(SCENES / "sphere.xml")
+    s = se.Session(xml, width=size, height=size)  # sets the variant Mitsuba renders in
+    target = np.array(mi.render(mi.load_file(xml, width=size, height=size, n=12), spp=64))
+    res = inv.solve(s, [inv.Target(target[..., :3], s.camera((size, size)))], edits=1,
+                    kinds=("drag", "scale"), progress=False)
+    res.write_residual(DOCS / "inverse.png")
+    print(res.edits, res.notes)
+
+
 def figure() -> None:
     import tempfile
 
@@ -123,7 +140,7 @@ def figure() -> None:
 
 
 if __name__ == "__main__":
-    names = sys.argv[1:] or ["demo", "spot", "pair", "operators", "figure"]
+    names = sys.argv[1:] or ["demo", "spot", "pair", "operators", "inverse", "figure"]
     if "demo" in names:
         shadeedit(["demo", "-o", str(DOCS / "demo.png")])
     if "spot" in names:
@@ -132,5 +149,7 @@ if __name__ == "__main__":
         pair()
     if "operators" in names:
         operators()
+    if "inverse" in names:
+        inverse()
     if "figure" in names:
         figure()

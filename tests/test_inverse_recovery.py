@@ -187,10 +187,10 @@ def _rotated(direction, degrees):
     return rot @ np.asarray(direction, np.float64)
 
 
-def _mitsuba(light, ks=0.4):
+def _mitsuba(light=(1.0, 1.5, -1.0), ks=0.4, n=30):
     """The paper's sphere scene rendered by Mitsuba itself (mi.load_file, mi.render)."""
     scene = mi.load_file(str(SPHERE_XML), light=", ".join(map(str, light)), width=R,
-                         height=R, ks=ks)
+                         height=R, ks=ks, n=n)
     return np.array(mi.render(scene, spp=SPP), np.float64)[..., :3]
 
 
@@ -236,3 +236,29 @@ def test_a_highlight_goes_where_a_light_moved_by_20_degrees_puts_it():
 #: Pixels around the two highlights that a drag moving one onto the other necessarily
 #: reshades (its kernel's rim).
 RIM = 6
+
+
+def test_a_broader_highlight_of_another_material_is_matched_by_a_scale():
+    """The target: the scene rendered by Mitsuba with another material, a Phong exponent of
+    12 instead of 30 (a broader highlight). A shading edit cannot change the material, but a
+    scale > 1 about the highlight spreads it: the solve, free to pick a drag or a scale,
+    picks a scale, the highlight's IoU with the target's at half maximum goes from 0.45 to
+    >= 0.8, and the notes say what is left (the diffuse falloff the scale also spreads)."""
+    target, diffuse = _mitsuba(n=12), _mitsuba(ks=0.0)
+    s = se.Session(SPHERE_XML, width=R, height=R)
+    cam = s.camera((R, R))
+    on = inv.coverage(s, cam) >= 1
+    before = s.render(spp=SPP, sensor=cam)
+    wanted = inv.highlight(target, diffuse, on)
+    res = inv.solve(s, [inv.Target(target, cam)], edits=1, kinds=("drag", "scale"),
+                    progress=False)
+    after = s.render(spp=SPP, sensor=cam)
+    iou = (inv.iou(inv.highlight(before, diffuse, on), wanted),
+           inv.iou(inv.highlight(after, diffuse, on), wanted))
+    print(f"\nexponent 30 -> 12: {res.edits}; IoU {iou[0]:.2f} -> {iou[1]:.2f}; PSNR"
+          f" {inv.psnr(before, target, on):.1f} -> {inv.psnr(after, target, on):.1f} dB;"
+          f" {res.notes}")
+    assert [e.type for e in res.edits] == ["scale"] and res.edits[0].factor > 1.2
+    assert iou[0] < 0.6 and iou[1] >= 0.8
+    assert inv.psnr(after, target, on) >= inv.psnr(before, target, on) + 8
+    assert res.notes and "left" in res.notes[0]
