@@ -95,15 +95,25 @@ class Placed:
         radius = kernel_reach(edit.kernel, edit.radius)
         if not np.isfinite(radius):
             return chart.faces
-        if self.distance == "surface":
-            corners = chart.corners
-            d = np.linalg.norm(corners - self.center[:2], axis=2)
+        rows = getattr(chart, "corner_rows", None)
+        if self.distance == "surface" and rows is not None:
+            # Distances per chart vertex, the nearest of each face's corners.
+            d = chart.vertex_coords - self.center[:2]
+            d2 = np.einsum("vx,vx->v", d, d)
+            near = np.sqrt(np.minimum(np.minimum(d2[rows[:, 0]], d2[rows[:, 1]]),
+                                      d2[rows[:, 2]]))
+            edge = chart.edge_lengths
         else:
-            corners = surface.positions[surface.faces[chart.faces]]
-            d = np.linalg.norm(corners - np.asarray(edit.center), axis=2)
-        edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
-                       for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
-        return chart.faces[d.min(axis=1) < radius * (1 + 1e-9) + edge]
+            if self.distance == "surface":
+                corners, centre = chart.corners, self.center[:2]
+            else:
+                corners = surface.positions[surface.faces[chart.faces]]
+                centre = np.asarray(edit.center)
+            d = corners - centre
+            near = np.sqrt(np.einsum("fkx,fkx->fk", d, d).min(axis=1))
+            edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
+                           for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
+        return chart.faces[near < radius * (1 + 1e-9) + edge]
 
     def prepare_taper(self, surface: Surface) -> None:
         """Set the taper (see :meth:`weights`): its sources are the untrusted faces the
@@ -175,8 +185,7 @@ def _footprint(placed: Placed, surface: Surface) -> tuple[np.ndarray, float]:
     chart = placed.chart
     topo = chart.topology
     d = np.linalg.norm(chart.vertex_coords - placed.center[:2], axis=1)
-    slack = 2 * float(np.max(np.linalg.norm(np.diff(chart.corners, axis=1), axis=2),
-                             initial=0.0))
+    slack = 2 * float(chart.edge_lengths.max(initial=0.0))
     inside = chart.vertices[d < edit.radius + slack]
     centre = np.asarray(edit.center, np.float64)
     far = np.linalg.norm(topo.positions[inside] - centre, axis=1).max(initial=0.0)

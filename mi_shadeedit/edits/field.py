@@ -22,6 +22,7 @@ asking for it exactly later adds them.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,7 @@ import numpy as np
 from ..geometry import Surface, SurfacePoints
 from .base import Edit
 from .evaluate import carry, lookup, place, warp
-from .lattice import Lattice, refine, sample_at
+from .lattice import Lattice, is_member, refine, sample_at, shared_edges
 from .weights import reach as kernel_reach
 
 __all__ = ["LookupField", "State", "changed_rows"]
@@ -144,16 +145,34 @@ class LookupField:
         """Indices of the vertices the edit may weigh (a superset): on a mesh the chart's
         vertices within the kernel's radius of its centre in the chart (all of the chart's
         for a straight or geodesic distance)."""
+        return self._reach(edit)[0]
+
+    def _reach(self, edit: Edit) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`reachable` and, on a mesh chart, their chart coordinates (else None)."""
         placed = place(edit, self.surface)
         chart = placed.chart
-        vertices = getattr(chart, "mesh_vertices", None)
-        if vertices is None:
-            return np.flatnonzero(chart.covers(self.rest))
-        within = None
+        if getattr(chart, "mesh_vertices", None) is None:
+            return np.flatnonzero(chart.covers(self.rest)), None
+        vertices, coords = self._chart_vertices(chart)
         if placed.distance == "surface" and np.isfinite(kernel_reach(edit.kernel, edit.radius)):
             within = edit.radius * (1 + 1e-9)
-        candidates = vertices(placed.center, within)
-        return candidates[chart.covers(self.rest.take(candidates))]
+            d = coords - np.asarray(placed.center, np.float64)[:2]
+            near = np.flatnonzero(np.einsum("ij,ij->i", d, d) < within * within)
+            return vertices[near], coords[near]
+        return vertices, coords
+
+    def _chart_vertices(self, chart) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh's own vertices a chart covers (sorted) and their chart coordinates: made
+        once per chart, as every move of a drag in progress asks again (kept on the chart
+        and counted in its memory)."""
+        held = getattr(chart, "_field_vertices", None)
+        if held is None or held[0]() is not self:
+            vertices = chart.mesh_vertices()
+            vertices = vertices[chart.covers(self.rest.take(vertices))]
+            coords = chart.coords(self.rest.take(vertices))
+            held = chart._field_vertices = (weakref.ref(self), vertices, coords)
+            chart.add_nbytes(vertices.nbytes + coords.nbytes)
+        return held[1], held[2]
 
     def faces_reached(self, edit: Edit) -> np.ndarray:
         """The faces with a point the edit may weigh (a superset, sorted)."""
@@ -200,7 +219,7 @@ class LookupField:
         p, n = self.surface.fold(points, base.p, base.n)
         lattice = base.lattice
         if lattice is not None and len(lattice):
-            fine = np.flatnonzero(np.isin(points.face, lattice.faces))
+            fine = np.flatnonzero(is_member(points.face, lattice.faces))
             if len(fine):
                 face = points.face[fine]
                 p[fine], n[fine] = sample_at(lattice, face, points.bary[fine],
@@ -211,10 +230,11 @@ class LookupField:
         """The stack ``key`` from ``base``, the state of all but its newest edit."""
         mode, drags = key[0], key[1:]
         newest = drags[-1]
-        candidates = self.reachable(newest)
+        candidates, coords = self._reach(newest)
         placed = place(newest, self.surface)
         sub = self.rest.take(candidates)
-        coords = placed.chart.coords(sub)
+        if coords is None:
+            coords = placed.chart.coords(sub)
         moved, carried = carry(placed, sub, coords, placed.weights(sub, coords, self.surface))
         reached = candidates[moved]
         p, n = base.p.copy(), base.n.copy()
@@ -252,7 +272,12 @@ class LookupField:
             return self.fold(moved, base)
 
         corners = all_faces[faces]
-        fresh = refine(faces, state.p[corners], state.n[corners], evaluate, self.edge[faces],
+        # Faces with a lattice below have a stored lookup of their own along their edges.
+        private = np.zeros(len(all_faces), bool)
+        if base.lattice is not None:
+            private[base.lattice.faces] = True
+        fresh = refine(faces, state.p[corners], state.n[corners],
+                       shared_edges(evaluate, all_faces, private), self.edge[faces],
                        surface.size)
         lattice = Lattice.merge(base.lattice.without(faces), fresh)
         exact = State(state.key, state.p, state.n, lattice, state.base_key, state.reached,

@@ -105,14 +105,26 @@ def interpolate(res: int, p: np.ndarray, n: np.ndarray, bary: np.ndarray, edge: 
     Returns ``(K, T, 3)`` positions and unit normals, by the renderer's rule.
     """
     corners, weights = locate(res, bary)
-    pc = p[:, corners]  # (K, T, 3 corners, 3)
-    nc = n[:, corners]
-    pi = np.einsum("tc,ktcx->ktx", weights, pc)
-    ni = np.einsum("tc,ktcx->ktx", weights, nc)
+    if res == 1:  # one sub-triangle, the face: no gather of its corners per point
+        pc = np.broadcast_to(p[:, None], (len(p), len(bary), 3, 3))
+        nc = np.broadcast_to(n[:, None], (len(n), len(bary), 3, 3))
+        w = weights[None, :, :, None]  # the corners' sum, in their order (as einsum)
+        pi = w[:, :, 0] * p[:, None, 0] + w[:, :, 1] * p[:, None, 1] + w[:, :, 2] * p[:, None, 2]
+        ni = w[:, :, 0] * n[:, None, 0] + w[:, :, 1] * n[:, None, 1] + w[:, :, 2] * n[:, None, 2]
+    else:
+        pc = p[:, corners]  # (K, T, 3 corners, 3)
+        nc = n[:, corners]
+        pi = np.einsum("tc,ktcx->ktx", weights, pc)
+        ni = np.einsum("tc,ktcx->ktx", weights, nc)
+    # Whether a sub-triangle interpolates across a jump is its own property: judged once
+    # per sub-triangle (at R = 1 the face itself), not once per point in it.
+    tri, which = np.unique(corners, axis=0, return_inverse=True)
+    pt, nt = p[:, tri], n[:, tri]  # (K, S, 3 corners, 3)
     pairs = ((0, 1), (1, 2), (2, 0))
-    spread = np.max([np.sum((pc[:, :, a] - pc[:, :, b]) ** 2, -1) for a, b in pairs], axis=0)
-    agree = np.min([np.sum(nc[:, :, a] * nc[:, :, b], -1) for a, b in pairs], axis=0)
-    jump = (spread > jump_threshold(edge, res)[:, None]) | (agree < np.cos(JUMP_ANGLE))
+    spread = np.max([np.sum((pt[:, :, a] - pt[:, :, b]) ** 2, -1) for a, b in pairs], axis=0)
+    agree = np.min([np.sum(nt[:, :, a] * nt[:, :, b], -1) for a, b in pairs], axis=0)
+    jump = ((spread > jump_threshold(edge, res)[:, None])
+            | (agree < np.cos(JUMP_ANGLE)))[:, which.ravel()]
     if jump.any():
         nearest = np.argmax(weights, axis=1)  # (T,)
         t = np.arange(len(bary))
@@ -177,6 +189,23 @@ def _subtriangles(res: int) -> np.ndarray:
     return np.array(out, np.int64)
 
 
+def is_member(values: np.ndarray, of: np.ndarray) -> np.ndarray:
+    """``np.isin`` for face indices: a mask over the faces (no sort of either array)."""
+    values, of = np.asarray(values, np.int64), np.asarray(of, np.int64)
+    if not len(values) or not len(of):
+        return np.zeros(len(values), bool)
+    mask = np.zeros(int(max(values.max(), of.max(), 0)) + 1, bool)
+    mask[of[of >= 0]] = True
+    return (values >= 0) & mask[np.maximum(values, 0)]
+
+
+def _sorted_unique(faces: np.ndarray) -> np.ndarray:
+    """``np.unique`` of face indices, free when they are sorted and distinct already."""
+    if len(faces) < 2 or bool(np.all(faces[1:] > faces[:-1])):
+        return faces.copy()
+    return np.unique(faces)
+
+
 @dataclass(eq=False)
 class Lattice:
     """Sample lattices of some faces of one mesh (object space).
@@ -217,8 +246,10 @@ class Lattice:
 
     def without(self, faces: np.ndarray) -> Lattice:
         """The lattices of faces not in ``faces``."""
-        keep = ~np.isin(self.faces, faces)
-        return self._subset(keep, self.checked[~np.isin(self.checked, faces)])
+        if not len(self.faces) and not len(self.checked):
+            return self
+        keep = ~is_member(self.faces, faces)
+        return self._subset(keep, self.checked[~is_member(self.checked, faces)])
 
     def _subset(self, keep: np.ndarray, checked: np.ndarray) -> Lattice:
         res, offset = self.res[keep], self.offset[keep]
@@ -266,6 +297,59 @@ def _in_chunks(evaluate):
     return chunked
 
 
+#: Points along an edge that :func:`shared_edges` tells apart: every lattice's test points
+#: sit at multiples of 1 / (4 MAX_RES) of it.
+EDGE_STEPS = 4 * MAX_RES
+
+
+def shared_edges(evaluate, face_vertices: np.ndarray, private: np.ndarray | None = None):
+    """``evaluate`` once per point on an edge that two faces share.
+
+    A point on a face's edge (one barycentric zero) is the same surface point in the face
+    across it when both use the same two mesh vertices there: the exact lookup is asked once
+    and given to both (an edge's test points are most of a face's, and the samples two faces
+    then hold along their edge are the same). ``face_vertices``: ``(F, 3)`` the mesh's
+    faces; ``private``: ``(F,)`` faces whose points are never shared (their stored lookup is
+    their own, e.g. a lattice below).
+    """
+    def wrapped(face: np.ndarray, bary: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        z0, z1, z2 = bary[:, 0] == 0, bary[:, 1] == 0, bary[:, 2] == 0
+        edge = (z0 ^ z1 ^ z2) & ~(z0 & z1 & z2)  # exactly one zero
+        if private is not None:
+            edge &= ~private[face]
+        rows = np.flatnonzero(edge)
+        if len(rows) < 2:
+            return evaluate(face, bary)
+        # The edge: from corner a to corner c, the two that are not zero.
+        k = np.where(z0[rows], 0, np.where(z1[rows], 1, 2))
+        a, c = (k + 1) % 3, (k + 2) % 3
+        fv = face_vertices[face[rows]]
+        at = np.arange(len(rows))
+        va, vc = fv[at, a].astype(np.int64), fv[at, c].astype(np.int64)
+        wa = bary[rows, a]
+        # The point: its edge's two vertices and the lower one's weight, a multiple of
+        # 1 / STEPS on every lattice's test points (others are not shared).
+        w = np.where(va < vc, wa, 1.0 - wa) * EDGE_STEPS
+        q = np.rint(w)
+        exact = (q == w) & (np.maximum(va, vc) < (1 << 27))
+        rows, q = rows[exact], q[exact].astype(np.int64)
+        low, high = np.minimum(va, vc)[exact], np.maximum(va, vc)[exact]
+        key = (low * (1 << 27) + high) * (EDGE_STEPS + 1) + q
+        _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+        if len(first) == len(rows):
+            return evaluate(face, bary)
+        ask = np.ones(len(face), bool)
+        ask[rows] = False
+        ask[rows[first]] = True
+        asked = np.flatnonzero(ask)
+        p_ask, n_ask = evaluate(face[asked], bary[asked])
+        where = np.empty(len(face), np.int64)
+        where[asked] = np.arange(len(asked))
+        where[rows] = where[rows[first]][inverse.ravel()]
+        return p_ask[where], n_ask[where]
+    return wrapped
+
+
 def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, evaluate,
            edge: np.ndarray, size: float, max_res: int = MAX_RES,
            max_samples: int = MAX_SAMPLES, error=None) -> Lattice:
@@ -304,7 +388,7 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     done_faces, done_res, done_p, done_n = done
     if not done_faces:
         out = Lattice.empty()
-        out.checked = np.unique(faces)
+        out.checked = _sorted_unique(faces)
         return out
     f = np.concatenate(done_faces)
     r = np.concatenate(done_res).astype(np.int64)
@@ -314,16 +398,48 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     order = np.argsort(f, kind="stable")
     rows = np.concatenate([np.arange(starts[k], starts[k] + sizes[k]) for k in order])
     offset = np.concatenate([[0], np.cumsum(sizes[order])[:-1]]).astype(np.int64)
-    return Lattice(f[order], r[order], offset, ps[rows], ns[rows], np.unique(faces))
+    return Lattice(f[order], r[order], offset, ps[rows], ns[rows], _sorted_unique(faces))
 
 
 def interpolation_error(faces, res, p, n, tp, tn, edge, tol_p) -> np.ndarray:
     """Per face, the largest departure of the renderer's interpolation of a lattice from the
     exact values at the test points, in tolerances (see :func:`refine`)."""
+    if res == 1:
+        return _corner_error(p, n, tp, tn, edge, tol_p)
     ip, inn = interpolate(res, p, n, _test_bary(res), edge)
     cos = np.clip(np.sum(tn * inn, -1), -1.0, 1.0)
     return np.maximum(np.arccos(cos) / NORMAL_TOLERANCE,
                       np.linalg.norm(tp - ip, axis=-1) / tol_p).max(axis=1)
+
+
+def _corner_error(p, n, tp, tn, edge, tol_p) -> np.ndarray:
+    """:func:`interpolation_error` at R = 1, where every face is checked: the faces' corners
+    blended at the test points (a matrix product per coordinate, on (face, test point)
+    planes: the same rule as :func:`interpolate`, a few times faster)."""
+    test = _test_bary(1)
+    _, weights = locate(1, test)  # the weights of the face's corners 0, 1, 2
+    wt = np.ascontiguousarray(weights.T)  # (3, T)
+    pc = [np.ascontiguousarray(p[:, :3, x]) for x in range(3)]  # (K, 3 corners) each
+    nc = [np.ascontiguousarray(n[:, :3, x]) for x in range(3)]
+    ip = [c @ wt for c in pc]  # (K, T) each
+    inn = [c @ wt for c in nc]
+    pairs = ((0, 1), (1, 2), (2, 0))
+    spread = np.max([sum((c[:, a] - c[:, b]) ** 2 for c in pc) for a, b in pairs], axis=0)
+    agree = np.min([sum(c[:, a] * c[:, b] for c in nc) for a, b in pairs], axis=0)
+    jump = np.flatnonzero((spread > jump_threshold(edge, 1)) | (agree < np.cos(JUMP_ANGLE)))
+    if len(jump):  # the nearest corner is shown there
+        nearest = np.argmax(weights, axis=1)  # (T,)
+        for x in range(3):
+            ip[x][jump] = pc[x][jump][:, nearest]
+            inn[x][jump] = nc[x][jump][:, nearest]
+    length = np.sqrt(inn[0] * inn[0] + inn[1] * inn[1] + inn[2] * inn[2])
+    length[length == 0] = 1.0
+    tn0, tn1, tn2 = tn[..., 0], tn[..., 1], tn[..., 2]
+    cos = np.clip((tn0 * inn[0] + tn1 * inn[1] + tn2 * inn[2]) / length, -1.0, 1.0)
+    d0, d1, d2 = tp[..., 0] - ip[0], tp[..., 1] - ip[1], tp[..., 2] - ip[2]
+    dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    err = np.maximum(np.arccos(cos) / NORMAL_TOLERANCE, dist / tol_p)  # (K, T)
+    return err.max(axis=1) if len(err) else np.zeros(0)
 
 
 def _refine_block(faces, corners_p, corners_n, evaluate, edge, tol_p, max_res, budget,

@@ -249,6 +249,16 @@ class MeshChart:
         return out
 
     @property
+    def edge_lengths(self) -> np.ndarray:
+        """``(Fp,)`` each chart face's longest edge in the chart (made once: every edit
+        placed in the chart asks for it)."""
+        if getattr(self, "_edge_lengths", None) is None:
+            c = self.corners
+            self._edge_lengths = np.max([np.linalg.norm(c[:, a] - c[:, b], axis=1)
+                                         for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
+        return self._edge_lengths
+
+    @property
     def nbytes(self) -> int:
         """About the memory it holds: its own arrays, twice over (the walk's Dr.Jit copies
         and the taper's data are made from them when first needed)."""
@@ -256,6 +266,10 @@ class MeshChart:
             self._nbytes = 2 * sum(v.nbytes for v in vars(self).values()
                                    if isinstance(v, np.ndarray))
         return self._nbytes
+
+    def add_nbytes(self, count: int) -> None:
+        """Count memory that users of the chart keep on it (:attr:`nbytes`)."""
+        self._nbytes = self.nbytes + int(count)
 
     def surface_distance(self, coords: np.ndarray, center: np.ndarray) -> np.ndarray:
         """Distance in the chart: along the surface, as the chart measures it."""
@@ -435,6 +449,11 @@ def build_chart(topology: MeshTopology, face: int, bary, axis, reach: float) -> 
     chart._untrusted_corners = lp[~trusted]
     chart._untrusted_coords = u[lp[~trusted]]
     chart._trusted_corners = lp[trusted]
+    # Each chart face's corners as rows of its vertex_coords (a distance per vertex, not
+    # per corner, decides which faces an edit reaches).
+    row = np.full(len(u), -1, np.int32)
+    row[np.flatnonzero(reached)] = np.arange(int(reached.sum()), dtype=np.int32)
+    chart.corner_rows = row[lp[trusted]]
     chart._graph, chart._local_count = graph, m
     return chart
 
