@@ -357,12 +357,14 @@ class EditableMesh(EditableShape):
         p_world, n_world = self._world
         if len(rows):
             # Vertices back at rest get the shape's own values bit for bit.
-            moved = np.any(p[rows] != rest[rows], axis=1)
-            p_world[rows] = np.where(moved[:, None], _transform(self.to_world, p[rows]),
-                                     self._own_position[rows])
-            n_world[rows] = np.where(moved[:, None],
-                                     _normalize(n[rows] @ self._normal_to_world),
-                                     self._own_normal[rows])
+            p_rows = p[rows]
+            moved = np.any(p_rows != rest[rows], axis=1)
+            go, back = rows[moved], rows[~moved]
+            p_world[go] = _transform(self.to_world, p_rows[moved])
+            n_world[go] = _normalize(n[go] @ self._normal_to_world)
+            if len(back):
+                p_world[back] = self._own_position[back]
+                n_world[back] = self._own_normal[back]
             params[self.key_normal] = mi.Float(n_world.ravel())
             params[self.key_position] = mi.Float(p_world.ravel())
             changed = rows[moved != self._moved[rows]]

@@ -277,15 +277,17 @@ def edit_weights(edit: Edit, points: SurfacePoints, surface: Surface) -> np.ndar
     return placed.weights(points, placed.chart.coords(points), surface)
 
 
-def warp(edit: Edit, points: SurfacePoints, surface: Surface) -> SurfacePoints:
+def warp(edit: Edit, points: SurfacePoints, surface: Surface,
+         near: bool = False) -> SurfacePoints:
     r""":math:`W(X) = c^{-1}(c(X) + w(d(X, C))\,\mathrm{step}(c(X)))`; X itself where w = 0.
 
     For a drag, the step is c(A) - c(B): equations (1) and (2) in the drag's chart. Returning
     X exactly (not a round trip through the chart) where the weight vanishes keeps the rest of
-    the object bit for bit unchanged.
+    the object bit for bit unchanged. ``near``: the points are known to lie where the edit
+    reaches (its faces), so its footprint need not sort them out first (the same result).
     """
     out = points.copy()
-    inside = _outside(edit, points, surface)
+    inside = None if near else _outside(edit, points, surface)
     if inside is not None and not len(inside):
         return out  # too far for the edit to reach: not even its chart is needed
     placed = place(edit, surface)

@@ -268,7 +268,8 @@ class LookupField:
             if not surface.can_fold:  # a sphere: through every edit, on the sphere
                 looked = lookup(drags, SurfacePoints(surface.project(x).p), surface, mode)
                 return looked.p, surface.normal(looked)
-            moved = warp(newest, SurfacePoints(x, face.copy(), bary.copy()), surface)
+            moved = warp(newest, SurfacePoints(x, face.copy(), bary.copy()), surface,
+                         near=True)  # the faces it reaches
             return self.fold(moved, base)
 
         corners = all_faces[faces]
