@@ -116,6 +116,32 @@ def test_ctrl_c_keeps_the_finished_frames(figure):
         assert np.array(mi.Bitmap(str(f))).shape == (24, 24, 3)
 
 
+def test_a_run_stopped_before_its_first_frame_leaves_no_folder(figure, monkeypatch):
+    from mi_shadeedit.animation.output import render_sequence
+
+    folder, scene = figure
+    s = se.Session(scene)
+    s.load_edits(folder / "edits.json")
+    shot = Shot(s, MeshSequence.from_pattern(str(folder / "body_####.ply")))
+
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(shot, "render", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        render_sequence(shot, folder / "new" / "deeper" / "f_####.png", progress=False)
+    assert not (folder / "new").exists()  # both folders it made are gone
+    # A folder that held something before, or got a frame, stays.
+    (folder / "kept").mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        render_sequence(shot, folder / "kept" / "f_####.png", progress=False)
+    assert (folder / "kept").is_dir()
+    monkeypatch.undo()
+    shot = Shot(s, MeshSequence.from_pattern(str(folder / "body_####.ply")))
+    render_sequence(shot, folder / "made" / "f_####.png", frames=[0], spp=1, progress=False)
+    assert [p.name for p in (folder / "made").iterdir()] == ["f_0000.png"]
+
+
 def test_frame_ranges():
     from mi_shadeedit.animation.command import parse_frames
 

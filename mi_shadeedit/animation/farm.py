@@ -62,7 +62,7 @@ except ImportError:  # an optional dependency
 
 from ..fileio import remove_stale_temp_files, write_image
 from ..values import MAX_SPP, number, one_line, show
-from .output import SequenceResult, frame_files, pending, progress_bar
+from .output import SequenceResult, frame_files, pending, progress_bar, remove_if_empty
 from .shot import Shot
 from .spec import ShotSpec
 
@@ -279,16 +279,28 @@ def render_on_cluster(spec: ShotSpec, output, spp: int | None = None, seed: int 
     seed = number(seed, "seed", lo=0, hi=2**32 - 1, integer=True)
 
     # Every check here, once, before a worker starts: the user gets one line, not a worker's.
-    import mitsuba as mi
-
     spec = spec.absolute()
     shot = spec.build()
+    made: list = []
     try:
         frames = shot.frames if frames is None else shot.check_frames(frames)
-        paths = frame_files(output, frames, shot.inputs())
+        paths = frame_files(output, frames, shot.inputs(), made)
     except BaseException:
         shot.close()
+        remove_if_empty(made)
         raise
+    try:
+        return _render_frames(spec, shot, paths, frames, resume, spp, seed, progress,
+                              workers, address, start, _on_frame)
+    finally:
+        remove_if_empty(made)
+
+
+def _render_frames(spec, shot, paths, frames, resume, spp, seed, progress, workers, address,
+                   start, _on_frame) -> SequenceResult:
+    """:func:`render_on_cluster` once its checks passed (``paths`` made)."""
+    import mitsuba as mi
+
     todo = pending(paths, resume)
     result = SequenceResult(paths, skipped=[f for f in frames if f not in todo])
     if not todo:

@@ -8,6 +8,7 @@ killed run leaves finished frames and nothing half-written.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import dataclass, field
@@ -36,10 +37,11 @@ class SequenceResult:
                 f" in {self.seconds:.1f} s")
 
 
-def frame_files(output, frames, inputs=()) -> dict[int, Path]:
+def frame_files(output, frames, inputs=(), made: list | None = None) -> dict[int, Path]:
     """The file of each frame for an output pattern (``out/frame_####.png``), checked.
 
-    The pattern's folder is created if it does not exist.
+    The pattern's folder is created if it does not exist (``made``, if given, gets the
+    outermost folder created: :func:`remove_if_empty` takes it back when no frame came).
 
     Raises
     ------
@@ -51,14 +53,30 @@ def frame_files(output, frames, inputs=()) -> dict[int, Path]:
     paths = {int(f): Path(name(int(f))) for f in frames}
     folder = Path(os.path.abspath(next(iter(paths.values())))).parent if paths else None
     if folder is not None and not folder.exists():
+        outermost = folder
+        while not outermost.parent.exists() and outermost.parent != outermost:
+            outermost = outermost.parent
         try:
             folder.mkdir(parents=True)
+            if made is not None:
+                made.append(outermost)
         except OSError as e:
             raise ShadeEditError(f"cannot make the output folder {one_line(str(folder))}:"
                                  f" {e.strerror or e}") from None
     for path in paths.values():
         check_output(path, inputs, IMAGE_EXTENSIONS)
     return paths
+
+
+def remove_if_empty(made: list) -> None:
+    """Take back folders :func:`frame_files` made, where they hold nothing (a run stopped
+    before its first frame leaves no empty folder behind)."""
+    for top in made:
+        folders = sorted((p for p in [top, *top.rglob("*")] if p.is_dir()),
+                         key=lambda p: len(p.parts), reverse=True)
+        for folder in folders:
+            with contextlib.suppress(OSError):  # not empty: kept
+                folder.rmdir()
 
 
 def pending(paths: dict[int, Path], resume: bool = True) -> list[int]:
@@ -115,17 +133,19 @@ def render_sequence(shot, output, spp: int | None = None, seed: int = 0, frames=
                              " load), not a Shot")
     if not isinstance(shot, Shot):
         raise ShadeEditError(f"shot must be a Shot or a ShotSpec, got {type(shot).__name__}")
-    frames = shot.frames if frames is None else shot.check_frames(frames)
-    paths = frame_files(output, frames, shot.inputs())
-    todo = pending(paths, resume)
-    result = SequenceResult(paths, skipped=[f for f in frames if f not in todo])
-    with progress_bar(len(frames), len(result.skipped), progress) as bar:
-        try:
+    made: list[Path] = []
+    try:
+        frames = shot.frames if frames is None else shot.check_frames(frames)
+        paths = frame_files(output, frames, shot.inputs(), made)
+        todo = pending(paths, resume)
+        result = SequenceResult(paths, skipped=[f for f in frames if f not in todo])
+        with progress_bar(len(frames), len(result.skipped), progress) as bar:
             for f in todo:
                 write_image(paths[f], shot.render(f, spp=spp, seed=seed))
                 result.rendered.append(f)
                 bar.update(1)
-        finally:
-            shot.close()
+    finally:
+        shot.close()
+        remove_if_empty(made)
     result.seconds = time.perf_counter() - start
     return result
