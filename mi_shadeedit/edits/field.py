@@ -30,7 +30,7 @@ import numpy as np
 from ..geometry import Surface, SurfacePoints
 from .base import Edit
 from .evaluate import carry, lookup, place, warp
-from .lattice import Lattice, is_member, refine, sample_at, shared_edges
+from .lattice import Lattice, is_member, refine, sample_at
 from .weights import reach as kernel_reach
 
 __all__ = ["LookupField", "State", "changed_rows"]
@@ -277,9 +277,8 @@ class LookupField:
         private = np.zeros(len(all_faces), bool)
         if base.lattice is not None:
             private[base.lattice.faces] = True
-        fresh = refine(faces, state.p[corners], state.n[corners],
-                       shared_edges(evaluate, all_faces, private), self.edge[faces],
-                       surface.size)
+        fresh = refine(faces, state.p[corners], state.n[corners], evaluate, self.edge[faces],
+                       surface.size, shared=(all_faces, private))
         lattice = Lattice.merge(base.lattice.without(faces), fresh)
         exact = State(state.key, state.p, state.n, lattice, state.base_key, state.reached,
                       faces)

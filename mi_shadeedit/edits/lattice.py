@@ -297,62 +297,61 @@ def _in_chunks(evaluate):
     return chunked
 
 
-#: Points along an edge that :func:`shared_edges` tells apart: every lattice's test points
+#: Points along an edge that :func:`_evaluate_tests` tells apart: every lattice's test points
 #: sit at multiples of 1 / (4 MAX_RES) of it.
 EDGE_STEPS = 4 * MAX_RES
 
 
-def shared_edges(evaluate, face_vertices: np.ndarray, private: np.ndarray | None = None):
-    """``evaluate`` once per point on an edge that two faces share.
+def _evaluate_tests(evaluate, faces: np.ndarray, test: np.ndarray, shared=None):
+    """The exact lookup at the test points ``test`` ``(T, 3)`` of every face: ``(K, T, 3)``
+    positions and normals.
 
-    A point on a face's edge (one barycentric zero) is the same surface point in the face
-    across it when both use the same two mesh vertices there: the exact lookup is asked once
-    and given to both (an edge's test points are most of a face's, and the samples two faces
-    then hold along their edge are the same). ``face_vertices``: ``(F, 3)`` the mesh's
-    faces; ``private``: ``(F,)`` faces whose points are never shared (their stored lookup is
-    their own, e.g. a lattice below).
+    ``shared = (face_vertices, private)``: a test point on a face's edge (one barycentric
+    zero) is the same surface point in the face across it when both use the same two mesh
+    vertices there, so it is looked up once and given to both (an edge's test points are most
+    of a face's, and two faces then hold the same samples along their edge);
+    ``face_vertices`` ``(F, 3)`` the mesh's faces, ``private`` ``(F,)`` faces whose points are
+    never shared (their stored lookup is their own, e.g. a lattice below) or None.
     """
-    def wrapped(face: np.ndarray, bary: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        z0, z1, z2 = bary[:, 0] == 0, bary[:, 1] == 0, bary[:, 2] == 0
-        edge = (z0 ^ z1 ^ z2) & ~(z0 & z1 & z2)  # exactly one zero
-        if private is not None:
-            edge &= ~private[face]
-        rows = np.flatnonzero(edge)
-        if len(rows) < 2:
-            return evaluate(face, bary)
-        # The edge: from corner a to corner c, the two that are not zero.
-        k = np.where(z0[rows], 0, np.where(z1[rows], 1, 2))
-        a, c = (k + 1) % 3, (k + 2) % 3
-        fv = face_vertices[face[rows]]
-        at = np.arange(len(rows))
-        va, vc = fv[at, a].astype(np.int64), fv[at, c].astype(np.int64)
-        wa = bary[rows, a]
+    k, t = len(faces), len(test)
+    if shared is None or k < 2:
+        p, n = evaluate(np.repeat(faces, t), np.tile(test, (k, 1)))
+        return p.reshape(k, t, 3), n.reshape(k, t, 3)
+    face_vertices, private = shared
+    corners = np.asarray(face_vertices)[faces].astype(np.int64)  # (K, 3)
+    share = corners.max(axis=1) < (1 << 27)
+    if private is not None:
+        share &= ~private[faces]
+    zero = test == 0
+    keys = np.full((k, t), -1, np.int64)
+    for j in np.flatnonzero(zero.sum(axis=1) == 1):  # the test points on an edge
+        z = int(np.argmax(zero[j]))
+        a, c = (z + 1) % 3, (z + 2) % 3
+        va, vc = corners[:, a], corners[:, c]
         # The point: its edge's two vertices and the lower one's weight, a multiple of
-        # 1 / STEPS on every lattice's test points (others are not shared).
-        w = np.where(va < vc, wa, 1.0 - wa) * EDGE_STEPS
+        # 1 / EDGE_STEPS on every lattice's test points (others are not shared).
+        w = np.where(va < vc, test[j, a], 1.0 - test[j, a]) * EDGE_STEPS
         q = np.rint(w)
-        exact = (q == w) & (np.maximum(va, vc) < (1 << 27))
-        rows, q = rows[exact], q[exact].astype(np.int64)
-        low, high = np.minimum(va, vc)[exact], np.maximum(va, vc)[exact]
-        key = (low * (1 << 27) + high) * (EDGE_STEPS + 1) + q
-        _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-        if len(first) == len(rows):
-            return evaluate(face, bary)
-        ask = np.ones(len(face), bool)
-        ask[rows] = False
-        ask[rows[first]] = True
-        asked = np.flatnonzero(ask)
-        p_ask, n_ask = evaluate(face[asked], bary[asked])
-        where = np.empty(len(face), np.int64)
-        where[asked] = np.arange(len(asked))
-        where[rows] = where[rows[first]][inverse.ravel()]
-        return p_ask[where], n_ask[where]
-    return wrapped
+        key = ((np.minimum(va, vc) << 27) + np.maximum(va, vc)) * (EDGE_STEPS + 1) \
+            + q.astype(np.int64)
+        keys[:, j] = np.where(share & (q == w), key, -1)
+    flat = keys.ravel()
+    rows = np.flatnonzero(flat >= 0)
+    _, first, inverse = np.unique(flat[rows], return_index=True, return_inverse=True)
+    ask = np.ones(k * t, bool)
+    ask[rows] = False
+    ask[rows[first]] = True
+    asked = np.flatnonzero(ask)
+    p, n = evaluate(faces[asked // t], test[asked % t])
+    where = np.empty(k * t, np.int64)
+    where[asked] = np.arange(len(asked))
+    where[rows] = where[rows[first]][inverse.ravel()]
+    return p[where].reshape(k, t, 3), n[where].reshape(k, t, 3)
 
 
 def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, evaluate,
            edge: np.ndarray, size: float, max_res: int = MAX_RES,
-           max_samples: int = MAX_SAMPLES, error=None) -> Lattice:
+           max_samples: int = MAX_SAMPLES, error=None, shared=None) -> Lattice:
     """Lattices for ``faces`` where their corners' interpolation is not the lookup.
 
     Parameters
@@ -373,6 +372,9 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
         resolution ``res`` (samples ``p``, ``n`` ``(K, count(res), 3)``) is from the exact
         values ``tp``, ``tn`` ``(K, T, 3)`` at the test points, in tolerances (> 1 refines).
         Default: :func:`interpolation_error`, the renderer's interpolation here.
+    shared
+        ``(face_vertices, private)``: test points on an edge two faces share are looked up
+        once (see :func:`_evaluate_tests`).
     """
     faces = np.asarray(faces, np.int64)
     error = interpolation_error if error is None else error
@@ -384,7 +386,7 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     for at in range(0, len(faces), BLOCK):
         part = slice(at, at + BLOCK)
         budget = _refine_block(faces[part], corners_p[part], corners_n[part], evaluate,
-                               edge[part], tol_p, max_res, budget, done, error)
+                               edge[part], tol_p, max_res, budget, done, error, shared)
     done_faces, done_res, done_p, done_n = done
     if not done_faces:
         out = Lattice.empty()
@@ -443,7 +445,7 @@ def _corner_error(p, n, tp, tn, edge, tol_p) -> np.ndarray:
 
 
 def _refine_block(faces, corners_p, corners_n, evaluate, edge, tol_p, max_res, budget,
-                  done, error) -> int:
+                  done, error, shared=None) -> int:
     """:func:`refine` for a block of faces; appends to ``done`` and returns the budget left."""
     done_faces, done_res, done_p, done_n = done
     active = np.arange(len(faces))
@@ -454,8 +456,7 @@ def _refine_block(faces, corners_p, corners_n, evaluate, edge, tol_p, max_res, b
         fine = lattice_bary(2 * res)
         f_act = faces[active]
         # Exact values at the test points of every active face.
-        tp, tn = evaluate(np.repeat(f_act, len(test)), np.tile(test, (len(active), 1)))
-        tp, tn = tp.reshape(len(active), len(test), 3), tn.reshape(len(active), len(test), 3)
+        tp, tn = _evaluate_tests(evaluate, f_act, test, shared)
         err = error(f_act, res, p, n, tp, tn, edge[active], tol_p)
         refine_mask = err > 1
         if res > 1:  # faces at this resolution that need no finer one are finished
