@@ -83,7 +83,10 @@ def test_preview_and_usd_come_with_the_frames(figure, capsys):
     assert "(6 mesh files)" in out
 
 
-def test_ctrl_c_keeps_the_finished_frames(figure):
+@pytest.mark.parametrize("where", [(), ("--workers", "2")], ids=["here", "cluster"])
+def test_ctrl_c_keeps_the_finished_frames(figure, where):
+    """One line and exit 130; on a cluster too, whose workers are killed rather than waited
+    for (their frames are atomic: no temporary file may stay)."""
     import os
     import signal
     import subprocess
@@ -93,7 +96,7 @@ def test_ctrl_c_keeps_the_finished_frames(figure):
     folder, scene = figure
     out = folder / "slow"
     cmd = [sys.executable, "-m", "mi_shadeedit.cli", *_args(folder, scene, "-o",
-                                                            str(out / "f_####.exr"))]
+                                                            str(out / "f_####.exr"), *where)]
     cmd[cmd.index("--spp") + 1] = "512"
     def default_sigint():  # as a shell starts it (see conftest._sigint_as_python_has_it)
         signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -44,6 +44,8 @@ import dataclasses
 import hashlib
 import logging
 import os
+import signal
+import sys
 import threading
 import time
 import uuid
@@ -210,12 +212,25 @@ def _client(workers: int | None, address: str | None) -> Iterator[distributed.Cl
         finally:
             client.close()
     finally:
+        if sys.exc_info()[0] is not None:
+            _kill_workers(cluster)  # interrupted or failed: no frame is waited for
         cluster.close()
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _kill_workers(cluster) -> None:
+    """Kill a local cluster's worker processes at once (its close would wait seconds for
+    workers busy in a render). Frames are written atomically: a killed worker leaves at most
+    a temporary file, which the caller removes once the cluster is closed."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
+        if pid:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
 
 
 def _check_target(workers, address) -> tuple[int | None, str | None]:
@@ -293,6 +308,9 @@ def render_on_cluster(spec: ShotSpec, output, spp: int | None = None, seed: int 
         return _render_frames(spec, shot, paths, frames, resume, spp, seed, progress,
                               workers, address, start, _on_frame)
     finally:
+        # Once the cluster is gone: the temporary files of workers killed on the way out.
+        for folder in sorted({os.path.dirname(os.path.abspath(p)) for p in paths.values()}):
+            remove_stale_temp_files(folder)
         remove_if_empty(made)
 
 
