@@ -71,6 +71,22 @@ class State:
         return self.lattice is not None
 
 
+@dataclass(eq=False)
+class _Delta:
+    """A kept state stored as another kept one (``anchor``) with some rows replaced: a state
+    is 48 bytes a vertex, the rows where two neighbouring stacks differ are few."""
+
+    key: tuple
+    anchor: tuple
+    rows: np.ndarray
+    p: np.ndarray
+    n: np.ndarray
+    lattice: Lattice | None
+    base_key: tuple | None
+    reached: np.ndarray | None
+    faces: np.ndarray | None
+
+
 class LookupField:
     """L and the normal there, per vertex and per lattice, for any stack of edits.
 
@@ -86,8 +102,12 @@ class LookupField:
         ``(F, 3)`` the mesh's triangles (lattices are per triangle).
     """
 
-    #: How many recent stacks keep their lookup (besides the unedited one).
+    #: How many recent stacks keep their lookup (besides the unedited one) ...
     CACHED_STATES = 4
+    #: ... and how many of those, the most recently used (a drag in progress: its base and
+    #: its newest move), are kept whole; the others as the rows where they differ from one
+    #: of those (:class:`_Delta`), made whole again, bit for bit, when asked for.
+    WHOLE_STATES = 2
 
     def __init__(self, surface: Surface, rest: SurfacePoints, rest_normals: np.ndarray,
                  faces: np.ndarray):
@@ -101,7 +121,7 @@ class LookupField:
             else np.zeros(0)
         self._max_edge = float(self.edge.max(initial=0.0))
         empty = State((), rest.p, np.asarray(rest_normals, np.float64), Lattice.empty())
-        self._cache: dict[tuple, State] = {(): empty}
+        self._cache: dict[tuple, State | _Delta] = {(): empty}
         self._recent: list[tuple] = []  # cached stacks but the empty one, oldest use first
 
     # ------------------------------------------------------------ interface
@@ -117,9 +137,10 @@ class LookupField:
         the newest edit reaches then show their corners' interpolation).
         """
         key = (mode, *drags) if drags else ()
-        cached = self._cache.get(key)
+        cached = self._kept(key)
         if cached is not None:
             self._touch(key)
+            self._compact()
             if exact and not cached.exact:
                 cached = self._add_lattices(cached)
             return cached
@@ -130,7 +151,8 @@ class LookupField:
             start = len(drags) - 1
             while start > 0 and (mode, *drags[:start]) not in self._cache:
                 start -= 1
-            base = self._cache[(mode, *drags[:start])] if start else self._cache[()]
+            base = self._kept((mode, *drags[:start])) if start else self._cache[()]
+            self._touch(base.key)  # the base of a drag in progress stays whole
             for k in range(start + 1, len(drags) + 1):
                 if not base.exact:
                     base = self._add_lattices(base)
@@ -314,6 +336,40 @@ class LookupField:
         return State(key, p, n, lattice)
 
     # ------------------------------------------------------------ caching
+    def _kept(self, key: tuple) -> State | None:
+        """The kept state of ``key``, whole (None: not kept)."""
+        entry = self._cache.get(key)
+        if isinstance(entry, _Delta):
+            chain = [entry]
+            anchor = self._cache[entry.anchor]
+            while isinstance(anchor, _Delta):
+                chain.append(anchor)
+                anchor = self._cache[anchor.anchor]
+            p, n = anchor.p.copy(), anchor.n.copy()
+            for delta in reversed(chain):  # from the whole one down to this one
+                p[delta.rows], n[delta.rows] = delta.p, delta.n
+            entry = State(key, p, n, entry.lattice, entry.base_key, entry.reached,
+                          entry.faces)
+            self._cache[key] = entry
+        return entry
+
+    def _as_delta(self, state: State, whole: set) -> _Delta | None:
+        """``state`` as the rows where it differs from a whole kept state next to it: its
+        base (it differs in the rows its newest edit reached) or a state made from it (in
+        those that one reached). None: no such state is kept whole."""
+        def delta(anchor, rows):
+            return _Delta(state.key, anchor, rows, state.p[rows], state.n[rows],
+                          state.lattice, state.base_key, state.reached, state.faces)
+
+        if state.reached is not None and (state.base_key in whole or state.base_key == ()):
+            return delta(state.base_key, state.reached)
+        for key in whole:
+            child = self._cache.get(key)
+            if isinstance(child, State) and child.base_key == state.key \
+                    and child.reached is not None:
+                return delta(key, child.reached)
+        return None
+
     def _touch(self, key: tuple) -> None:
         if key != () and key in self._recent:
             self._recent.remove(key)
@@ -331,8 +387,28 @@ class LookupField:
             self._recent.remove(state.key)
         self._recent.append(state.key)
         while len(self._recent) > self.CACHED_STATES:
-            old = self._recent.pop(0)
-            self._cache.pop(old, None)
+            self._forget(self._recent.pop(0))
+        self._compact()
+
+    def _compact(self) -> None:
+        """Keep whole only the :data:`WHOLE_STATES` most recently used states."""
+        whole = {k for k in self._recent[-self.WHOLE_STATES:]
+                 if isinstance(self._cache.get(k), State)}
+        for key in self._recent[:-self.WHOLE_STATES]:
+            entry = self._cache.get(key)
+            if isinstance(entry, State):
+                delta = self._as_delta(entry, whole)
+                if delta is not None:
+                    self._cache[key] = delta
+
+    def _forget(self, key: tuple) -> None:
+        """Drop a kept state, and those kept as rows of it."""
+        self._cache.pop(key, None)
+        for other in [k for k, e in self._cache.items()
+                      if isinstance(e, _Delta) and e.anchor == key]:
+            if other in self._recent:
+                self._recent.remove(other)
+            self._forget(other)
 
 
 def changed_rows(old: State | None, new: State) -> np.ndarray | None:
