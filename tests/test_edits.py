@@ -161,6 +161,38 @@ def test_paper_mode_drags_default_to_the_papers_kernel():
     assert t.drag((0, -1, 0), tuple(_unit((0.2, -1, 0))), kernel="inverse").kernel == "inverse"
 
 
+def test_stacks_kept_as_rows_come_back_bit_for_bit():
+    # Older kept stacks are stored as the rows where they differ from a whole neighbour;
+    # undoing, redoing and branching must give exactly the lookup of a field that keeps
+    # every one whole.
+    from mi_shadeedit.edits.field import LookupField, State
+    from mi_shadeedit.geometry.generate import lumpy_sphere
+    from mi_shadeedit.geometry.mesh import MeshSurface
+
+    p, f, n = lumpy_sphere(3)
+    surface = MeshSurface(p, f, n)
+    rows = LookupField(surface, surface.vertex_points(), surface.normals, f)
+    whole = LookupField(surface, surface.vertex_points(), surface.normals, f)
+    whole.WHOLE_STATES = whole.CACHED_STATES
+    rng = np.random.default_rng(2)
+    drags = []
+    for _ in range(7):
+        a = p[rng.integers(len(p))]
+        b = surface.project_np((a + rng.normal(scale=0.06, size=3))[None])[0]
+        drags.append(se.Drag(a, b, radius=float(rng.uniform(0.15, 0.4))))
+    history = [drags[:k] for k in range(1, 8)] + [drags[:k] for k in (6, 5, 4, 3, 5, 7, 2)]
+    history += [[*drags[:3], drags[6]], drags[:4]]  # a branch, then back
+    stored_as_rows = 0
+    for stack in history:
+        for exact in (False, True):
+            a, b = rows.state(stack, exact=exact), whole.state(stack, exact=exact)
+            assert np.array_equal(a.p, b.p) and np.array_equal(a.n, b.n), len(stack)
+        kept = [e for k, e in rows._cache.items() if k != ()]
+        assert len([e for e in kept if isinstance(e, State)]) <= rows.WHOLE_STATES + 1
+        stored_as_rows += len(kept) - len([e for e in kept if isinstance(e, State)])
+    assert stored_as_rows > 0
+
+
 def test_a_drag_in_progress_never_evaluates_its_stack_from_scratch(monkeypatch):
     # Every move of the newest drag extends the cached state of the older ones; none may be
     # evicted while the drag moves (that made each move of a 16-drag stack cost 10x).
