@@ -396,10 +396,15 @@ class LookupField:
                  if isinstance(self._cache.get(k), State)}
         for key in self._recent[:-self.WHOLE_STATES]:
             entry = self._cache.get(key)
-            if isinstance(entry, State):
-                delta = self._as_delta(entry, whole)
-                if delta is not None:
-                    self._cache[key] = delta
+            if not isinstance(entry, State):
+                continue
+            if not entry.exact:  # an earlier move of a drag in progress: not asked again
+                self._recent.remove(key)
+                self._forget(key)
+                continue
+            delta = self._as_delta(entry, whole)
+            if delta is not None:
+                self._cache[key] = delta
 
     def _forget(self, key: tuple) -> None:
         """Drop a kept state, and those kept as rows of it."""
