@@ -600,11 +600,14 @@ class Session:
         sensor: mi.Sensor | None = None,
         progress: bool = False,
         background=None,
+        passes: bool = False,
     ) -> np.ndarray:
         """Render the current edits; returns an ``(H, W, 3)`` float32 array.
 
         With ``progress``, renders in passes and shows a tqdm bar for renders over about a
-        second (see :func:`~mi_shadeedit.rendering.render_passes`). ``background`` (a grey
+        second (see :func:`~mi_shadeedit.rendering.render_passes`); ``passes`` renders in
+        the same passes without a bar (Ctrl-C takes effect within about a second; the
+        image is the one ``progress`` gives, bit for bit). ``background`` (a grey
         level or an RGB triple, linear) fills what no ray hits, blended by coverage at the
         silhouette; the light in the scene is unchanged.
         """
@@ -613,6 +616,7 @@ class Session:
 
         back = None if background is None else check_background(background)
         progress = _flag(progress, "progress")
+        passes = _flag(passes, "passes")
         if sensor is None:
             sensor = self.camera(resolution, alpha=back is not None)
         else:
@@ -626,11 +630,11 @@ class Session:
         spp = number(spp, "spp", lo=1, hi=MAX_SPP, integer=True)
         seed = number(seed, "seed", lo=0, hi=2**32 - 1, integer=True)
         self.settle()
-        if not progress or spp == 1:
+        if not (progress or passes) or spp == 1:
             image = np.array(mi.render(self.scene, sensor=sensor, spp=spp, seed=seed,
                                        integrator=self.integrator))
         else:
-            image = render_passes(self.scene, sensor, spp, seed, progress=True,
+            image = render_passes(self.scene, sensor, spp, seed, progress=progress,
                                   integrator=self.integrator)
         if not np.isfinite(image).all():
             raise ShadeEditError("the render produced NaN or Inf values; nothing was written")

@@ -259,7 +259,7 @@ def test_at_a_key_the_frame_is_the_still_render_of_that_keys_edit():
     shot = Shot(s, frames=range(0, 21))
     still = se.Session("sphere", width=48, height=48)
     still.edit(se.Drag(s.edits.drags[0].source, target_10, radius=0.9))
-    assert np.array_equal(shot.render(10, spp=2), still.render(spp=2, seed=10))
+    assert np.array_equal(shot.render(10, spp=2), still.render(spp=2, seed=10, passes=True))
     assert not np.array_equal(shot.render(0, spp=2), shot.render(10, spp=2))
 
 

@@ -377,11 +377,15 @@ def _render_frames(spec, shot, paths, frames, resume, spp, seed, progress, worke
                     _on_frame(client, done)
         finally:
             client.cancel(list(futures))
-            with contextlib.suppress(Exception):
-                client.unregister_worker_plugin(name)
-            # A worker killed while writing left its temporary file; its pid is gone now.
-            with contextlib.suppress(Exception):
-                client.run(_remove_stale, folders)
+            # Interrupted on a local cluster: its workers are killed next (asking them
+            # anything would wait for the frames they are busy with; their temporary files
+            # are removed once they are gone).
+            if address is not None or sys.exc_info()[0] is None:
+                with contextlib.suppress(Exception):
+                    client.unregister_worker_plugin(name)
+                # A worker killed while writing left its temporary file; its pid is gone now.
+                with contextlib.suppress(Exception):
+                    client.run(_remove_stale, folders)
             for folder in folders:
                 remove_stale_temp_files(folder)
     result.rendered.sort()

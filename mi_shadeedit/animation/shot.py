@@ -329,10 +329,11 @@ class Shot:
         self.frame = frame
 
     def render(self, frame: int, spp: int | None = None, seed: int = 0) -> np.ndarray:
-        """Frame ``frame`` as an ``(H, W, 3)`` float32 image (seed ``seed + frame``)."""
+        """Frame ``frame`` as an ``(H, W, 3)`` float32 image (seed ``seed + frame``),
+        rendered in passes of bounded work: Ctrl-C takes effect within about a second."""
         seed = number(seed, "seed", lo=0, hi=2**32 - 1, integer=True)
         self.show(frame)
-        return self.session.render(spp=spp, seed=frame_seed(seed, frame))
+        return self.session.render(spp=spp, seed=frame_seed(seed, frame), passes=True)
 
     def close(self) -> None:
         """Back to the scene as the session had it: rest poses, the edits' own values, the
