@@ -86,5 +86,10 @@ def resolve_input(path: str | os.PathLike, what: str = "scene file") -> Path:
         return p
     found = _bundled_candidate(os.fspath(path))
     if found is None:
-        raise ShadeEditError(f"{what} not found: {one_line(str(p))}")
+        hint = ""
+        if what == "scene file" and p.suffix in ("", ".xml") and len(p.parts) == 1:
+            # A bare name may have meant a bundled scene: say which there are.
+            scenes = [n.removesuffix(".xml") for n in bundled_names() if n.endswith(".xml")]
+            hint = f" (bundled scenes: {', '.join(scenes)})" if scenes else ""
+        raise ShadeEditError(f"{what} not found: {one_line(str(p))}{hint}")
     return found

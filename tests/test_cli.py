@@ -202,8 +202,10 @@ def test_console_script_exit_code(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mi_shadeedit.cli", "render", "nowhere.xml",
                         "-o", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines() == [
-        "shadeedit: error: scene file not found: nowhere.xml"]
+    # One line; a bare name may have meant a bundled scene: they are listed.
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("shadeedit: error: scene file not found: nowhere.xml (bundled"
+                           " scenes: ") and "sphere" in line, line
 
 
 def test_outputs_get_ordinary_permissions(tmp_path):

@@ -145,6 +145,24 @@ def test_a_run_stopped_before_its_first_frame_leaves_no_folder(figure, monkeypat
     assert [p.name for p in (folder / "made").iterdir()] == ["f_0000.png"]
 
 
+@pytest.mark.parametrize("option, module, words", [
+    ("--preview", "imageio", "needs the imageio package"),
+    ("--usd", "pxr", "needs the usd-core package"),
+])
+def test_a_missing_optional_package_is_said_before_any_frame(figure, capsys, monkeypatch,
+                                                              option, module, words):
+    import sys
+
+    folder, scene = figure
+    monkeypatch.setitem(sys.modules, module, None)  # import fails, as when not installed
+    out = folder / "never" / "f_####.png"
+    extra = str(folder / ("shot.gif" if option == "--preview" else "shot.usda"))
+    assert main(_args(folder, scene, "-o", str(out), option, extra)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0] and "pip install" in err[0], err
+    assert not (folder / "never").exists()  # no frame rendered, no folder made
+
+
 def test_frame_ranges():
     from mi_shadeedit.animation.command import parse_frames
 

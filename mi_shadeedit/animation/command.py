@@ -78,14 +78,19 @@ def cmd_render_sequence(args) -> None:
     _check_lights(shot.session)
     spp = _spp_for(shot.session, args.spp)
     farm = args.workers is not None or args.address is not None
+    # The optional packages too: a missing one is said now, not after the frames.
     if args.preview:
         from ..fileio import check_output
+        from .preview import check_writer
 
         check_output(args.preview, kinds=(".gif", ".mp4"), what="--preview")
+        check_writer(args.preview)
     if args.usd:
         from ..fileio import check_output
+        from .usd import _usd_modules
 
         check_output(args.usd, kinds=(".usd", ".usda", ".usdc"), what="--usd")
+        _usd_modules()
     if args.export:
         from .sequence import frame_pattern
 

@@ -96,6 +96,26 @@ def _even(image: np.ndarray) -> np.ndarray:
     return np.pad(image, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
 
 
+def check_writer(path: str | os.PathLike) -> None:
+    """Raise the one-line error :func:`write_preview` would for a missing package (imageio;
+    imageio-ffmpeg for .mp4): the command asks before any frame renders."""
+    try:
+        import imageio  # noqa: F401
+    except ImportError:
+        raise ShadeEditError("writing a preview needs the imageio package: pip install"
+                             " 'mi_shadeedit[video]' (in a clone: pip install '.[video]')"
+                             ) from None
+    if Path(path).suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg
+
+            imageio_ffmpeg.get_ffmpeg_exe()
+        except (ImportError, RuntimeError):
+            raise ShadeEditError("writing .mp4 needs the imageio-ffmpeg package (with its"
+                                 " ffmpeg): pip install 'mi_shadeedit[video]' (in a clone:"
+                                 " pip install '.[video]'), or write a .gif") from None
+
+
 def write_preview(frame_files, path: str | os.PathLike, fps: float = 12) -> Path:
     """A preview animation of rendered frames: ``.gif`` or ``.mp4``.
 
@@ -136,20 +156,7 @@ def write_preview(frame_files, path: str | os.PathLike, fps: float = 12) -> Path
     out = check_output(path, inputs=files, kinds=PREVIEW_EXTENSIONS, what="path")
     fps = float(number(fps, "fps", lo=0, lo_open=True, hi=240))
     mp4 = out.suffix.lower() == ".mp4"
-    try:
-        import imageio  # noqa: F401
-    except ImportError:
-        raise ShadeEditError("writing a preview needs the imageio package: pip install"
-                             " 'mi_shadeedit[video]'") from None
-    if mp4:
-        try:
-            import imageio_ffmpeg
-
-            imageio_ffmpeg.get_ffmpeg_exe()
-        except (ImportError, RuntimeError):
-            raise ShadeEditError("writing .mp4 needs the imageio-ffmpeg package (with its"
-                                 " ffmpeg): pip install 'mi_shadeedit[video]', or write a"
-                                 " .gif") from None
+    check_writer(out)
     images = []
     for f in files:
         image = _read_frame(f)

@@ -91,7 +91,8 @@ def _usd_modules():
         from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
     except ImportError:
         raise ShadeEditError("writing USD needs the usd-core package: pip install"
-                             " 'mi_shadeedit[usd]'") from None
+                             " 'mi_shadeedit[usd]' (in a clone: pip install '.[usd]')"
+                             ) from None
     return Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 
