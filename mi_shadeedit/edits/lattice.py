@@ -189,6 +189,16 @@ def _subtriangles(res: int) -> np.ndarray:
     return np.array(out, np.int64)
 
 
+def _ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """The concatenated ranges ``start[i] .. start[i] + count[i] - 1`` (no Python loop: a
+    long session's lattices have tens of thousands of faces, merged at every commit)."""
+    start, count = np.asarray(start, np.int64), np.asarray(count, np.int64)
+    total = int(count.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    return np.repeat(start - np.cumsum(count) + count, count) + np.arange(total)
+
+
 def is_member(values: np.ndarray, of: np.ndarray) -> np.ndarray:
     """``np.isin`` for face indices: a mask over the faces (no sort of either array)."""
     values, of = np.asarray(values, np.int64), np.asarray(of, np.int64)
@@ -254,8 +264,7 @@ class Lattice:
     def _subset(self, keep: np.ndarray, checked: np.ndarray) -> Lattice:
         res, offset = self.res[keep], self.offset[keep]
         sizes = (res + 1) * (res + 2) // 2
-        rows = np.concatenate([np.arange(o, o + c) for o, c in zip(offset, sizes, strict=True)]) \
-            if len(res) else np.zeros(0, np.int64)
+        rows = _ranges(offset, sizes)
         new_offset = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) \
             if len(res) else np.zeros(0, np.int64)
         return Lattice(self.faces[keep], res, new_offset, self.p[rows], self.n[rows], checked)
@@ -270,8 +279,7 @@ class Lattice:
         sizes = (res + 1) * (res + 2) // 2
         offsets = np.concatenate([a.offset, b.offset + a.samples])[order]
         p, n = np.concatenate([a.p, b.p]), np.concatenate([a.n, b.n])
-        rows = np.concatenate([np.arange(o, o + c) for o, c in zip(offsets, sizes, strict=True)]) \
-            if len(res) else np.zeros(0, np.int64)
+        rows = _ranges(offsets, sizes)
         new_offset = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) \
             if len(res) else np.zeros(0, np.int64)
         # Only b's checked faces are kept: a union over a long session grows with every edit
@@ -398,7 +406,7 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     sizes = (r + 1) * (r + 2) // 2
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     order = np.argsort(f, kind="stable")
-    rows = np.concatenate([np.arange(starts[k], starts[k] + sizes[k]) for k in order])
+    rows = _ranges(starts[order], sizes[order])
     offset = np.concatenate([[0], np.cumsum(sizes[order])[:-1]]).astype(np.int64)
     return Lattice(f[order], r[order], offset, ps[rows], ns[rows], _sorted_unique(faces))
 
