@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.topology import _ranges
+
 #: The finest lattice: 32 x 32 sub-triangles (561 samples) per face.
 MAX_RES = 32
 #: Angle (radians) between the interpolated and the true looked-up normal that refines.
@@ -187,16 +189,6 @@ def _subtriangles(res: int) -> np.ndarray:
                 out.append((index(res, i + 1, j + 1), index(res, i, j + 1),
                             index(res, i + 1, j)))
     return np.array(out, np.int64)
-
-
-def _ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """The concatenated ranges ``start[i] .. start[i] + count[i] - 1`` (no Python loop: a
-    long session's lattices have tens of thousands of faces, merged at every commit)."""
-    start, count = np.asarray(start, np.int64), np.asarray(count, np.int64)
-    total = int(count.sum())
-    if total == 0:
-        return np.zeros(0, np.int64)
-    return np.repeat(start - np.cumsum(count) + count, count) + np.arange(total)
 
 
 def is_member(values: np.ndarray, of: np.ndarray) -> np.ndarray:
