@@ -42,11 +42,14 @@ def cast(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, shapes) -> Hit:
     """Intersect pixel (x, y)'s ray with the scene; report which of ``shapes`` it hit."""
     ray = pixel_ray(sensor, x, y)
     si = scene.ray_intersect(ray)
+    valid = si.is_valid()
+    which = [si.shape == mi.ShapePtr(shape) for shape in shapes]
+    dr.eval(ray.o, ray.d, si.p, valid, which)  # one kernel, not one per value read
     o, d = np.array(ray.o, np.float64).ravel(), np.array(ray.d, np.float64).ravel()
-    if not bool(dr.all(si.is_valid())):
+    if not valid[0]:
         return Hit(None, None, o, d)
-    for shape in shapes:
-        if bool(dr.all(si.shape == mi.ShapePtr(shape))):
+    for shape, on in zip(shapes, which, strict=True):
+        if on[0]:
             return Hit(shape, np.array(si.p, np.float64).ravel(), o, d)
     return Hit(None, np.array(si.p, np.float64).ravel(), o, d)
 

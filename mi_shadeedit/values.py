@@ -171,6 +171,12 @@ def number(
         If the value is not a real number, not finite (also in float32), not integral when
         required, or out of range (e.g. ``drag radius must be > 0, got -1``).
     """
+    if type(value) is float and not integer:  # the common case, checked without the ABCs
+        if (math.isfinite(value) and abs(value) <= FLOAT32_MAX
+                and _in_range(value, lo, hi, lo_open, hi_open)
+                and (lo is None and hi is None
+                     or _in_range(float(np.float32(value)), lo, hi, lo_open, hi_open))):
+            return value
     if not _is_real(value):
         raise _type_error(value, what, "an integer" if integer else "a number")
     if isinstance(value, np.ndarray):

@@ -192,8 +192,9 @@ def _footprint(placed: Placed, surface: Surface) -> tuple[np.ndarray, float]:
     return centre, float(far) + slack + 1e-12 * surface.size
 
 
-def _outside(edit: Edit, points: SurfacePoints, surface: Surface) -> np.ndarray | None:
-    """Indices of ``points`` the edit may move (None: all of them, or not known cheaply)."""
+def may_move(edit: Edit, points: SurfacePoints, surface: Surface) -> np.ndarray | None:
+    """Indices of ``points`` the edit may move, inside its :func:`footprint` (None: all of
+    them, or not known cheaply)."""
     centre, radius = footprint(edit, surface)
     if not np.isfinite(radius):
         return None
@@ -287,7 +288,7 @@ def warp(edit: Edit, points: SurfacePoints, surface: Surface,
     reaches (its faces), so its footprint need not sort them out first (the same result).
     """
     out = points.copy()
-    inside = None if near else _outside(edit, points, surface)
+    inside = None if near else may_move(edit, points, surface)
     if inside is not None and not len(inside):
         return out  # too far for the edit to reach: not even its chart is needed
     placed = place(edit, surface)
@@ -331,7 +332,7 @@ def lookup_paper(edits, points: SurfacePoints, surface: Surface) -> SurfacePoint
     edits = list(edits)
     moves = []
     for edit in edits:
-        inside = _outside(edit, points, surface)
+        inside = may_move(edit, points, surface)
         if inside is not None and not len(inside):
             continue
         placed = place(edit, surface)

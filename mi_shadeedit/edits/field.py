@@ -29,7 +29,7 @@ import numpy as np
 
 from ..geometry import Surface, SurfacePoints
 from .base import Edit
-from .evaluate import carry, lookup, place, warp
+from .evaluate import carry, lookup, may_move, place, warp
 from .lattice import Lattice, is_member, refine, sample_at
 from .weights import reach as kernel_reach
 
@@ -174,7 +174,12 @@ class LookupField:
         placed = place(edit, self.surface)
         chart = placed.chart
         if getattr(chart, "mesh_vertices", None) is None:
-            return np.flatnonzero(chart.covers(self.rest)), None
+            # A chart in space (the sphere's): only the vertices in the edit's footprint,
+            # not the whole mesh, every move of a drag.
+            inside = may_move(edit, self.rest, self.surface)
+            if inside is None:
+                return np.flatnonzero(chart.covers(self.rest)), None
+            return inside[chart.covers(self.rest.take(inside))], None
         vertices, coords = self._chart_vertices(chart)
         if placed.distance == "surface" and np.isfinite(kernel_reach(edit.kernel, edit.radius)):
             within = edit.radius * (1 + 1e-9)
@@ -266,8 +271,9 @@ class LookupField:
                     p[reached], n[reached] = carried.p, self.point_normals(carried, reached)
                 else:
                     p[reached], n[reached] = self.fold(carried, base)
-            else:  # a sphere: its lookup is cheap, evaluated through every edit
-                looked = lookup(drags, self.rest.take(reached), self.surface, mode)
+            else:  # a sphere: its lookup is cheap, evaluated through every older edit
+                # (L = W_1 o ... o W_n: the newest edit's move is ``carried``)
+                looked = lookup(drags[:-1], carried, self.surface, mode)
                 p[reached], n[reached] = looked.p, self.point_normals(looked, reached)
         state = State(key, p, n, None, base.key, reached)
         return self._add_lattices(state, base) if exact else state
