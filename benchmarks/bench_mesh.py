@@ -226,3 +226,55 @@ def run_at_rest(cfg: Config) -> Iterator[Row]:
                 met=(t <= TARGET_AT_REST_S) if target else None,
                 info={"faces with a lattice": faces},
             )
+        yield from _at_rest_in_the_editor(cfg, Path(tmp) / "lumpy.xml", size, vertices,
+                                          plain)
+
+
+def _at_rest_in_the_editor(cfg: Config, scene: Path, size: int, vertices: int, plain: list
+                           ) -> Iterator[Row]:
+    """What a user waits for in the editor: the pointer goes up after a short drag ->
+    the frame at rest, exact (the drag committed, its lattices made, 1 spp)."""
+    from mi_shadeedit.ui.core import warm_up
+    from mi_shadeedit.widget import Editor
+
+    for radius in cfg.pick([0.3, 0.6], [0.3]):
+        editor = Editor(scene, size=(size, size), radius=radius)
+        warm_up(editor)
+        editor.progressive.prepare()  # as while the pointer rests before a drag
+        # The mesh's front is at the view's centre; the pointer circles a third of the
+        # radius away (the view shows ~2.4 units over its height).
+        c, step = size / 2, radius / 3 * size / 2.4
+        runs = cfg.repeats + cfg.warmup
+        times, faces = [], 0
+        for k in range(runs):
+            angles = 2 * np.pi * (k + np.arange(3) / 3) / runs
+            pointer = [(c + step * np.cos(a), c + step * np.sin(a)) for a in angles]
+            event = {"button": 1, "modifiers": ()}
+            editor.handle_event({**event, "event_type": "pointer_down", "x": c, "y": c})
+            for x, y in pointer:
+                editor.handle_event({**event, "event_type": "pointer_move", "x": x, "y": y})
+                editor.get_frame()
+            x, y = pointer[-1]
+            t0 = time.perf_counter()
+            editor.handle_event({**event, "event_type": "pointer_up", "x": x, "y": y})
+            frame = editor.get_frame()
+            t1 = time.perf_counter()
+            if frame is None or editor.session.unsettled:
+                raise RuntimeError("the editor's frame at rest was not the exact one")
+            faces = len(editor.session.editable().lattice)
+            editor.gestures.undo()
+            editor.get_frame()
+            if k >= cfg.warmup:
+                times.append(t1 - t0)
+        t = median(times)
+        target = f"<= {TARGET_AT_REST_S:g} s" if vertices == 163_842 else ""
+        yield Row(
+            "mesh at rest", f"V={vertices} r={radius} {size}x{size}, in the editor", "s", t,
+            times, baseline="a diffuse frame", baseline_value=median(plain),
+            baseline_runs=plain, ratio=t / median(plain), ratio_label="x a diffuse frame",
+            target=target, met=(t <= TARGET_AT_REST_S) if target else None,
+            info={"measured": "pointer_up (the drag's last move and commit) -> get_frame's"
+                              " frame, exact (its first pass re-shaded from the drag's"
+                              " view; a pass more if the lookup shown was exact)",
+                  "faces with a lattice": faces},
+        )

@@ -148,6 +148,35 @@ def test_a_pass_is_what_session_render_renders():
     assert np.abs(e.get_frame().astype(int) - want).max() <= 1
 
 
+def test_the_frame_at_rest_is_reshaded_and_is_the_rendered_one():
+    # After a drag the camera is the drag's: the first pass at rest is shaded from the
+    # drag's view, not rendered, and is the rendered frame bit for bit (then undo and redo).
+    frames = {}
+    for reshade in (True, False):
+        e = _editor()
+        e.progressive.reshade = reshade
+        e.get_frame()
+        e.handle_event(_event("pointer_down", 40.5, 40.5))
+        e.handle_event(_event("pointer_move", 55.5, 50.5))
+        e.get_frame()
+        e.handle_event(_event("pointer_move", 60.5, 52.5))
+        e.get_frame()
+        rendered = []
+        e.progressive.render_pass = (lambda n, seed, f=e.progressive.render_pass, r=rendered:
+                                     r.append(n) or f(n, seed))
+        e.handle_event(_event("pointer_up", 60.5, 52.5))
+        at_rest = e.get_frame(), e.frame_spp, list(rendered)
+        e.handle_event({"event_type": "key_down", "key": "z", "modifiers": ("Control",)})
+        undone = e.get_frame(), e.frame_spp, list(rendered)
+        frames[reshade] = at_rest, undone
+    for (frame, spp, _), (want, want_spp, _) in zip(frames[True], frames[False],
+                                                   strict=True):
+        assert spp == want_spp == 1
+        np.testing.assert_array_equal(frame, want)
+    assert frames[True][1][2] == [] and frames[False][1][2] == [1, 1]  # shaded, not rendered
+    assert not np.array_equal(frames[True][0][0], frames[True][1][0])  # the edit showed
+
+
 def test_a_pointer_that_rests_refines_with_the_button_down():
     e = _editor()
     e.rest_seconds = 3600.0  # however long a frame takes on a busy machine
@@ -294,7 +323,9 @@ def test_stray_and_failing_events_never_raise(monkeypatch):
     monkeypatch.setattr(e.session, "pick", broken)
     e.handle_event(_event("pointer_down", 40.5, 40.5))
     assert not e.interacting
-    # A render that fails is shown too, and gives no frame.
+    # A render that fails is shown too, and gives no frame (rendered: not re-shaded from
+    # the drag's view, which a frame at rest uses when the camera is the drag's).
+    monkeypatch.setattr(e.progressive, "reshade", False)
     monkeypatch.setattr(e.progressive, "render_pass", broken)
     e.handle_event({"event_type": "key_down", "key": "r", "modifiers": ()})
     e.gestures.message = ""

@@ -147,10 +147,16 @@ class ProgressiveFrame:
 
     def _reshade_view(self) -> Reshade | None:
         """The re-shading view of the drag in progress (traced at its first frame), or None
-        if frames are rendered (not dragging, or :attr:`reshade` says so)."""
-        if self.gestures.gesture != "drag" or not self._reshading():
+        if frames are rendered (:attr:`reshade` says so). Not dragging, the view traced for
+        this camera if there is one: the first pass after a drag, an undo or a redo is the
+        same image as rendered, shaded in a fraction of the time (tracing a view for one
+        frame would cost what rendering it does)."""
+        if not self._reshading():
             return None
         sensor = self.gestures.camera()
+        if self.gestures.gesture != "drag":
+            view = self._reshade
+            return view if view is not None and view.sensor is sensor else None
         if self._reshade is None or self._reshade.sensor is not sensor:
             self._reshade = Reshade(self.session.scene, sensor,
                                     [s.shape for s in self.session.shapes.values()])
