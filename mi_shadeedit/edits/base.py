@@ -34,8 +34,22 @@ EDIT_KINDS: dict[str, type] = {}
 
 
 def register(kind: type) -> type:
-    """Register an edit kind under its ``type`` (a class decorator)."""
+    """Register an edit kind under its ``type`` (a class decorator, above ``@dataclass``).
+
+    Its hash is computed once per edit and kept: a stack is looked up by the tuple of its
+    edits, hundreds of them late in a session, many times a move.
+    """
     EDIT_KINDS[kind.type] = kind
+    fields_hash = kind.__hash__
+
+    def __hash__(self) -> int:
+        held = self.__dict__.get("_hash")
+        if held is None:
+            held = fields_hash(self)
+            object.__setattr__(self, "_hash", held)  # frozen: set past its __setattr__
+        return held
+
+    kind.__hash__ = __hash__
     return kind
 
 
@@ -47,6 +61,11 @@ class Edit:
     """
 
     type: str = "edit"
+
+    def __getstate__(self) -> dict:
+        # Not the kept hash: a string's hash differs from one process to the next.
+        return {k: v for k, v in self.__dict__.items() if k != "_hash"}
+
     #: C: the centre of the kernel w(d(X, C)) (a field of operators, B of a drag).
     center: tuple[float, float, float]
     radius: float

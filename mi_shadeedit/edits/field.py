@@ -36,6 +36,20 @@ from .weights import reach as kernel_reach
 __all__ = ["LookupField", "State", "changed_rows"]
 
 
+class StackKey(tuple):
+    """A stack's key ``(mode, *edits)`` that is hashed once: late in a session it holds
+    hundreds of edits, and a move looks states up by it many times."""
+
+    def __hash__(self) -> int:
+        held = self.__dict__.get("hash")
+        if held is None:
+            held = self.__dict__["hash"] = tuple.__hash__(self)
+        return held
+
+    def __reduce__(self):
+        return StackKey, (tuple(self),)  # not the hash: strings hash anew in each process
+
+
 @dataclass(eq=False)
 class State:
     """The lookup of one edit stack: positions and normals at every vertex, and lattices.
@@ -136,7 +150,7 @@ class LookupField:
         With ``exact`` false its lattices may be left out (a drag in progress: the faces
         the newest edit reaches then show their corners' interpolation).
         """
-        key = (mode, *drags) if drags else ()
+        key = StackKey((mode, *drags)) if drags else ()
         cached = self._kept(key)
         if cached is not None:
             self._touch(key)
@@ -149,15 +163,15 @@ class LookupField:
         else:
             # From the longest stack below this one that is kept, one edit at a time.
             start = len(drags) - 1
-            while start > 0 and (mode, *drags[:start]) not in self._cache:
+            while start > 0 and StackKey((mode, *drags[:start])) not in self._cache:
                 start -= 1
-            base = self._kept((mode, *drags[:start])) if start else self._cache[()]
+            base = self._kept(StackKey((mode, *drags[:start]))) if start else self._cache[()]
             self._touch(base.key)  # the base of a drag in progress stays whole
             for k in range(start + 1, len(drags) + 1):
                 if not base.exact:
                     base = self._add_lattices(base)
                 last = k == len(drags)
-                base = self._extend(base, (mode, *drags[:k]), exact or not last)
+                base = self._extend(base, StackKey((mode, *drags[:k])), exact or not last)
                 self._remember(base)
             state = base
         self._remember(state)
