@@ -257,7 +257,12 @@ def _at_rest_in_the_editor(cfg: Config, scene: Path, size: int, vertices: int, p
             x, y = pointer[-1]
             t0 = time.perf_counter()
             editor.handle_event({**event, "event_type": "pointer_up", "x": x, "y": y})
-            frame = editor.get_frame()
+            # Its first frame may still show the corners' interpolation; the next one that
+            # the editor draws makes the lattices (settles) and shows them.
+            for _ in range(8):
+                frame = editor.get_frame()
+                if frame is not None and not editor.session.unsettled:
+                    break
             t1 = time.perf_counter()
             if frame is None or editor.session.unsettled:
                 raise RuntimeError("the editor's frame at rest was not the exact one")
@@ -273,8 +278,9 @@ def _at_rest_in_the_editor(cfg: Config, scene: Path, size: int, vertices: int, p
             times, baseline="a diffuse frame", baseline_value=median(plain),
             baseline_runs=plain, ratio=t / median(plain), ratio_label="x a diffuse frame",
             target=target, met=(t <= TARGET_AT_REST_S) if target else None,
-            info={"measured": "pointer_up (the drag's last move and commit) -> get_frame's"
-                              " frame, exact (its first pass re-shaded from the drag's"
-                              " view; a pass more if the lookup shown was exact)",
+            info={"measured": "pointer_up (the drag's last move and commit) -> the first"
+                              " frame get_frame draws with the drag settled (its lattices"
+                              " made), the frames before it included; first passes are"
+                              " re-shaded from the drag's view",
                   "faces with a lattice": faces},
         )

@@ -190,7 +190,7 @@ class Session:
         #: The frame whose keyed edits are on show (None: the edits' own values).
         self.frame: float | None = None
         self._in_progress: DragInProgress | None = None
-        self._fast = False  # a fast apply is on show (see settle)
+        self._fast: set[str] = set()  # shapes whose fast apply is on show (see settle)
         self.last_changed = False
         if not self.scene.sensors():
             raise ShadeEditError(f"scene {path.name} has no sensor (camera) to render from")
@@ -258,12 +258,13 @@ class Session:
         self.last_changed = changed
         self._write_lattices()
         self.params.update()
-        self._fast = fast or (self._fast and shape is not None)
+        ids = {editable.id for editable in targets}
+        self._fast = self._fast | ids if fast else self._fast - ids
 
     @property
     def unsettled(self) -> bool:
         """Whether a fast apply is on show (see :meth:`settle`)."""
-        return self._fast
+        return bool(self._fast)
 
     def settle(self) -> bool:
         """Make what the scene shows exact after fast applies (a drag that moved: the
