@@ -7,6 +7,7 @@ The Session is a thin coordinator. Loading is :mod:`.loading`, per-shape edit da
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
 from dataclasses import dataclass
@@ -653,8 +654,25 @@ def _load_message(e: Exception, path: Path) -> str:
     unused = re.findall(r"\$(\w+)=(\S*)", message) if "unused parameters" in message else []
     if unused:
         names = ", ".join(f"-D {k}={v}" for k, v in unused)
-        return f"the scene has no <default> parameter for {names}"
+        known = _defaults_of(path)
+        if not known:
+            return f"the scene has no <default> parameter for {names}"
+        close = [m for k, _ in unused for m in difflib.get_close_matches(k, known, n=1)]
+        hint = f"did you mean {', '.join(dict.fromkeys(close))}? " if close else ""
+        return (f"the scene has no <default> parameter for {names} ({hint}its parameters:"
+                f" {', '.join(known)})")
     return message
+
+
+def _defaults_of(path: Path) -> list[str]:
+    """The names of the ``<default>`` parameters a scene file declares (none if unreadable)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError):
+        return []
+    return list(dict.fromkeys(d.get("name") for d in root.iter("default") if d.get("name")))
 
 
 def _scene_file(scene) -> Path:

@@ -142,6 +142,8 @@ def test_bad_edit_files(tmp_path, capsys, case):
      "no shape with a shadeedit material"),
     (["render", str(SPHERE_XML), "--edits", "missing.json"], "not found"),
     (["render", str(SPHERE_XML), "-D", "ks=banana"], "cannot load scene"),
+    (["render", str(SPHERE_XML), "-D", "azimth=40"],
+     "no <default> parameter for -D azimth=40 (did you mean azimuth? its parameters: spp,"),
     (["render", str(SPHERE_XML), "-D", "n=-4"], "exponent must be a number >= 0"),
     (["render", str(SPHERE_XML), "-D", "kd=-1"], "kd must be finite and >= 0"),
     (["render", str(SPHERE_XML), "--variant", "scalar_mono"], "variant"),
