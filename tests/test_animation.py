@@ -423,6 +423,8 @@ def test_mesh_sequence_patterns_and_errors(figure, tmp_path):
         (lambda: MeshSequence.from_pattern(str(tmp_path / "x_####.ply")), "no mesh file"),
         (lambda: MeshSequence.from_pattern(pattern, frames=[0, 40]), "frame 40: mesh file"),
         (lambda: MeshSequence.from_pattern(pattern, frames=[]), "no frames"),
+        (lambda: MeshSequence.from_pattern(pattern.replace("####", "###")),
+         "numbered with 4 digits .*: write the frame number as ####"),
         (lambda: seq.pose(99), "not in the mesh sequence"),
         (lambda: MeshSequence.from_arrays(positions[0], faces), "(F, V, 3)"),
         (lambda: MeshSequence.from_arrays(positions, faces + 10_000), "index vertices"),

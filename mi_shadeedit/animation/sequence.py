@@ -175,6 +175,8 @@ class MeshSequence:
                 have = f"; the files found hold frames {found[0]}..{found[-1]}"
             except ShadeEditError:
                 have = ""
+            else:
+                have += _padding_hint(pattern, name)
             raise ShadeEditError(f"frame {missing[0]}: mesh file {one_line(str(paths[missing[0]]))}"
                                  f" not found{more}{have}")
         first = frames[0]
@@ -196,6 +198,19 @@ class MeshSequence:
             return p, n
 
         return cls(frames, f0, len(p0), load, {k: str(v) for k, v in paths.items()})
+
+
+def _padding_hint(pattern, name) -> str:
+    """What to write instead, when the files on disk number their frames with another
+    count of digits than ``pattern`` (``body_###.ply`` for ``body_0000.ply``)."""
+    _, pattern_glob, rx = frame_pattern(pattern)
+    for path in sorted(glob.glob(pattern_glob)):
+        m = rx.match(path)
+        if m and path != name(int(m.group(1))):
+            digits = len(m.group(1).lstrip("-"))
+            return (f", numbered with {digits} digits ({Path(path).name}): write the frame"
+                    f" number as {'#' * digits}")
+    return ""
 
 
 def frames_on_disk(pattern) -> list[int]:
