@@ -92,6 +92,7 @@ class Gestures:
         #: World point the camera orbits about: the last object picked (else the default's).
         self.orbit_center = session.center()
         self.base = None  # the camera an orbit about a newly picked object starts from
+        self._cameras: dict = {}  # the sensors of the latest views (see camera)
         self.tool = "drag"
         #: Show the soundness report of the shape edited last (key F).
         self.soundness = False
@@ -141,9 +142,21 @@ class Gestures:
 
     def camera(self, interacting: bool | None = None, alpha: bool = True):
         """The sensor of the current view (orbit and resolution)."""
-        return self.session.camera(self.frame_resolution(interacting), self.azimuth,
-                                   self.elevation, alpha=alpha, center=self.orbit_center,
-                                   base=self.base)
+        res = self.frame_resolution(interacting)
+        center, base = self.orbit_center, self.base
+        # Asked for several times a move: the Session's checks of every argument (a 4x4
+        # base among them) only when the view changed.
+        key = (res, self.azimuth, self.elevation, alpha,
+               None if center is None else np.asarray(center, np.float64).tobytes(),
+               None if base is None else np.asarray(base, np.float64).tobytes())
+        sensor = self._cameras.get(key)
+        if sensor is None:
+            sensor = self.session.camera(res, self.azimuth, self.elevation, alpha=alpha,
+                                         center=center, base=base)
+            if len(self._cameras) >= 4:
+                self._cameras.clear()
+            self._cameras[key] = sensor
+        return sensor
 
     def pixel(self, x: float, y: float) -> tuple[float, float]:
         """Logical view coordinates -> pixel coordinates of the rest-size frame."""
