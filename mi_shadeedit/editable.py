@@ -454,8 +454,11 @@ class EditableMesh(EditableShape):
         self.posed = False
 
     # -------------------------------------------------------------- lattices
-    #: A drag in progress that reaches at most this many faces gets its lattices at once.
-    SMALL_REACH = 64
+    #: A drag in progress that reaches at most this many faces through the vertices it moves
+    #: gets its lattices at once: one that moves no vertex would show nothing until it rests.
+    #: Any other shows its vertices' interpolation while it moves (a drag's first frame is
+    #: then a move's cost, not a refinement's: ~20 ms more on the demo's sphere).
+    SMALL_REACH = 0
 
     def _faces_of(self, vertices: np.ndarray) -> np.ndarray:
         """The faces using any of the mesh's own ``vertices``."""
