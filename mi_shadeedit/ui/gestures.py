@@ -277,6 +277,9 @@ class Gestures:
                 args.setdefault("kernel", "wendland")  # the operators' own default
             self.drag = self.session.begin_drag(pick.point, shape=pick.shape, **args)
         self.gesture = "drag" if self.drag is not None else "orbit"
+        # The pointer is about to move: a refinement pass of the frame at rest waits, so the
+        # gesture's first frame does not queue behind one (~30 ms).
+        self.moved_at = time.monotonic()
         self.on_button(True)
         self.changed(restart=self.drag_scale < 1)  # another resolution while the button is down
 
