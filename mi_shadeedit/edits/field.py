@@ -163,9 +163,11 @@ class LookupField:
         else:
             # From the longest stack below this one that is kept, one edit at a time.
             start = len(drags) - 1
-            while start > 0 and StackKey((mode, *drags[:start])) not in self._cache:
+            below = StackKey((mode, *drags[:start]))
+            while start > 0 and below not in self._cache:
                 start -= 1
-            base = self._kept(StackKey((mode, *drags[:start]))) if start else self._cache[()]
+                below = StackKey((mode, *drags[:start]))
+            base = self._kept(below) if start else self._cache[()]
             self._touch(base.key)  # the base of a drag in progress stays whole
             for k in range(start + 1, len(drags) + 1):
                 if not base.exact:
