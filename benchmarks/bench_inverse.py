@@ -7,8 +7,9 @@
   own renders alone (the same views, spp and count of differentiable renders with their
   backward pass, on the unedited scene): what any gradient-based solve through Mitsuba
   pays. The PSNR reached (in view and from two cameras not used) is in ``info``.
-- *choices*: the two-drag solve with each part of the schedule taken away (one start; no
-  coarse-to-fine blur; half and twice the iterations): PSNR in view and held out, seconds.
+- *choices*: the two-drag solve with each part of the schedule taken away (no
+  Levenberg-Marquardt polish; one start; no coarse-to-fine blur; half and twice the
+  iterations): PSNR in view and held out, seconds.
 """
 
 from __future__ import annotations
@@ -117,7 +118,8 @@ def run_choices(cfg: Config) -> Iterator[Row]:
     res = cfg.pick(64, 24)
     iterations = cfg.pick(24, 4)
     variants = {
-        "default (2 starts, blur 6-3-1.5-0, 24 iterations)": {},
+        "default (2 starts, blur 6-3-1.5-0, 24 iterations, 4 LM steps)": {},
+        "no Levenberg-Marquardt polish": {"polish": 0},
         "one start": {"starts": 1},
         "no coarse-to-fine (blur 1.5-0)": {"sigmas": (1.5, 0.0)},
         "half the iterations": {"iterations": max(iterations // 2, 2)},

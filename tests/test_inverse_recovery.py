@@ -8,11 +8,12 @@ the count (``edits=n``) and the kinds it may use (drag, scale, rotate). PSNRs ar
 pixels the object covers fully, result and target rendered at the same 16 spp and seed.
 Held-out cameras are two the solve never saw.
 
-Measured on this machine's 2 shared cores (pytest -s prints them), the issue's thresholds
-(>= 40 dB in view, >= 35 dB held out, each >= 10 dB better than the unedited object): ball 1,
-2, 3 edits 57.1 / 51.0, 50.8 / 50.1, 48.9 / 46.3 dB (worst in view / worst held out) in 1.6,
-7.4, 25 s; lumpy, 1 edit, 54.3 / 52.3 dB (12 s); the figure, 1 edit, 44.4 / 36.7 dB (27 s).
-Below them: see SHORT. The whole file takes about 6 minutes.
+Measured on this machine's 2 shared cores (AMD EPYC, 2026-12-18; pytest -s prints them),
+the issue's thresholds (>= 40 dB in view, >= 35 dB held out, each >= 10 dB better than the
+unedited object), worst in view / worst held out: ball 1, 2, 3 edits 61.6 / 64.0, 58.9 /
+59.7, 50.3 / 47.1 dB in 2.7, 5.8, 9.5 s; lumpy 61.8 / 56.0, 61.7 / 62.3, 42.7 / 36.9 dB in
+8.9, 22, 79 s; the figure 53.4 / 47.4, 51.3 / 35.8 dB in 15, 79 s. Below them: see SHORT.
+The whole file takes about 6 minutes.
 """
 
 import math
@@ -107,22 +108,24 @@ def folder(tmp_path_factory):
     return tmp_path_factory.mktemp("inverse-recovery")
 
 
-#: Cases below the issue's thresholds today, measured (2026-12-17, 24 iterations per edit;
-#: BENCHMARKS.md). They run and print what they reach; they are close to the thresholds and
-#: move with the schedule (with 40 iterations per edit lumpy-3 reaches 41.6 dB and the
-#: figure falls to 37.9 / 29.6), so not strict. The figure's 2- and 3-edit stacks (34.2 /
-#: 27.1 and 27.3 / 24.1 dB with 40 iterations, in 146 s and 272 s) are left to the notes.
-SHORT = {("lumpy", 2): "39.9 dB in view", ("lumpy", 3): "37.6 dB in view, 36.2 held out"}
+#: Cases below the issue's thresholds today, measured (2026-12-18, 24 iterations per edit
+#: and 4 Levenberg-Marquardt steps; BENCHMARKS.md). They run and print what they reach, not
+#: strict. The figure's three-edit stack settles on two drags and a scale (the hidden one is
+#: a drag, a scale and a rotate): more Levenberg-Marquardt steps (12), a third start, or a
+#: polish after every added edit do not leave that minimum (41.4-42.0 dB in view from the
+#: first camera).
+SHORT = {("figure", 3): "38.1 dB in view from its third camera, 33.8 held out"}
 CASES = [pytest.param(kind, n, id=f"{kind}-{n}", marks=[pytest.mark.xfail(
              strict=False, reason=f"below the issue's thresholds: {SHORT[kind, n]}")]
              if (kind, n) in SHORT else [])
          for kind, n in [("ball", 1), ("ball", 2), ("ball", 3), ("lumpy", 1), ("lumpy", 2),
-                         ("lumpy", 3), ("figure", 1)]]
+                         ("lumpy", 3), ("figure", 1), ("figure", 2), ("figure", 3)]]
 
 
 #: Held-out PSNR asserted where the issue's 35 dB is met with too small a margin to hold on
-#: another machine: the figure's one drag reaches 36.7 dB from above (the drag reshades the
-#: top of the body, which the solve's one camera in front sees at a grazing angle).
+#: another machine: the figure's two-edit stack reaches 35.8 dB from above (its drag reshades
+#: the top of the body, which the solve's cameras in front see at a grazing angle; one drag:
+#: 47.4 dB).
 HELD_OUT = {"figure": 33.0}
 
 

@@ -24,7 +24,10 @@ The schedule, per edit added (each choice measured in ``BENCHMARKS.md``):
 4. **How many.** With ``edits=None`` edits are added while each removes at least
    :data:`MIN_GAIN` of the loss (up to :data:`MAX_AUTO`); an edit that does not is dropped.
 5. **Polish.** With more than one edit, all of them descend once more through the two
-   finest stages.
+   finest stages; then (image targets) a few Levenberg-Marquardt steps on the unblurred
+   loss, with the Jacobian of the renders by forward differences at one seed. Adam's steps
+   are as long whatever the gradient, so it circles the answer; a Gauss-Newton step is
+   sized by the curvature (the two-edit stacks on the coarse meshes: 39.9 -> 61.7 dB).
 
 Mitsuba's analytic ``sphere`` differentiates through the BSDF's lookup loop only in Dr.Jit's
 evaluated mode, so the solve turns the symbolic loops, conditionals and calls off while it
@@ -50,6 +53,11 @@ from .report import Result, ViewReport, check_folder, check_plotting, notes
 from .residual import Residual
 from .targets import Strokes, Target, View, fill_defaults, prepare_all
 from .unknowns import SOLVABLE
+
+#: Levenberg-Marquardt steps after the descent (0: none), and their finite-difference step
+#: (times the parameters' own, :meth:`.unknowns.Unknown.steps`).
+POLISH_STEPS = 4
+POLISH_FD = 3.0
 
 #: Default blur schedule, in pixels at 64 pixels across (scaled with the resolution).
 SIGMAS = (6.0, 3.0, 1.5, 0.0)
@@ -283,6 +291,7 @@ def solve(
     sigmas: tuple[float, ...] | None = None,
     start: list[Edit] | None = None,
     starts: int = 2,
+    polish: int = POLISH_STEPS,
     learning_rate: float = 1.0,
     integrator: mi.Integrator | None = None,
     correlated: bool | None = None,
@@ -325,6 +334,9 @@ def solve(
     starts
         How many of the global step's best proposals descend through the first stage
         before the best goes on (1 to 16).
+    polish
+        Levenberg-Marquardt steps after the descent (0 to 100; 0: none), on image targets:
+        each renders the views once per parameter of the solved edits.
     learning_rate
         Multiplies the default Adam step sizes (3% of the surface size for points, 0.05
         for logarithms and angles).
@@ -368,6 +380,7 @@ def solve(
     spp = _integer(spp, "spp", 1, MAX_SPP)
     seed = _integer(seed, "seed", 0, 2**32 - 1)
     starts = _integer(starts, "starts", 1, 16)
+    polish = _integer(polish, "polish", 0, 100)
     learning_rate = number(learning_rate, "learning_rate", lo=0, lo_open=True, hi=1e3)
     push = _flag(push, "push")
     progress = _flag(progress, "progress")
@@ -384,7 +397,7 @@ def solve(
     stages = _sigmas(sigmas, resolution, bool(start))
     renderer = Renderer(session, editable, views, spp, seed, integrator, correlated, key)
     result = _Solve(session, editable, renderer, stages, iterations, starts, learning_rate,
-                    progress).run(count, kinds, start)
+                    progress, polish).run(count, kinds, start)
     final = [e for e in result.edits]
     if not (all(np.isfinite(result.history)) and result.history):
         raise ShadeEditError("the solve did not reach a finite loss; nothing was pushed")
@@ -401,12 +414,12 @@ class _Solve:
     """One solve's schedule (see the module docstring)."""
 
     def __init__(self, session, editable, renderer: Renderer, stages, iterations, starts,
-                 learning_rate, progress):
+                 learning_rate, progress, polish=POLISH_STEPS):
         self.session, self.editable, self.renderer = session, editable, renderer
         self.stages, self.starts, self.learning_rate = stages, starts, learning_rate
         self.per_stage = [iterations // len(stages) + (i < iterations % len(stages))
                           for i in range(len(stages))]
-        self.iterations, self.progress = iterations, progress
+        self.iterations, self.progress, self.polish = iterations, progress, polish
         pixels = sum(float(v.coverage.sum()) for v in renderer.views)
         self.problem = problem(session, editable, pixels)
         self.result = Result([], editable.id)
@@ -416,7 +429,8 @@ class _Solve:
         from tqdm import tqdm
 
         r, p = self.renderer, self.problem
-        budget = (count or MAX_AUTO) * self.iterations + sum(self.per_stage[-2:])
+        budget = ((count or MAX_AUTO) * self.iterations + sum(self.per_stage[-2:])
+                  + self.polish)
         self.bar = tqdm(total=budget, desc="inverse edit", disable=not self.progress,
                         leave=False, unit="it")
         flags = EVALUATED if isinstance(p, SphereProblem) else ()
@@ -446,6 +460,8 @@ class _Solve:
                 for stage in range(max(1, len(self.stages) - 2), len(self.stages)):
                     self._stage(p.count, stage)
                 images = r.render_all(p)
+            if self.polish and all(v.kind == "image" for v in r.views):
+                images = self._polish()
             self.result.edits = [self.editable.snap(e) for e in p.edits()]
             self.result.views = [
                 ViewReport(v.kind, np.asarray(v.weights, np.float64),
@@ -526,6 +542,65 @@ class _Solve:
         firsts.sort(key=lambda s: s[0])
         rest = [s for s in scored if s not in firsts]
         return [s[2] for s in (firsts + rest)[:self.starts]]
+
+    def _polish(self) -> list[np.ndarray]:
+        """Levenberg-Marquardt on the unblurred loss, from where the descent ended.
+
+        Adam's steps are as long whatever the gradient, so near the answer it circles it; a
+        Gauss-Newton step is sized by the curvature. The Jacobian is of the renders
+        themselves (one render of the views per parameter, forward differences), all at
+        one seed: correlated, so a difference is the edit's change, not noise.
+        """
+        p, r = self.problem, self.renderer
+        p.recenter()
+        seed = r.seed
+
+        def residual(theta):
+            p.theta = theta
+            return np.concatenate([v.residual(img) for v, img in
+                                   zip(r.views, r.render_all(p, seed), strict=True)])
+
+        theta = p.theta.copy()
+        f = residual(theta)
+        cost = float(f @ f)
+        h = POLISH_FD * p.steps()
+        lam = 1e-3
+        for _ in range(self.polish):
+            jac = np.empty((len(f), len(theta)))
+            for j in range(len(theta)):
+                t = theta.copy()
+                t[j] += h[j]
+                try:
+                    jac[:, j] = (residual(t) - f) / h[j]
+                except ShadeEditError:
+                    jac[:, j] = 0.0
+            jtj, jtf = jac.T @ jac, jac.T @ f
+            diag = np.maximum(np.diag(jtj), 1e-12 * max(np.diag(jtj).max(), 1e-30))
+            for _ in range(4):
+                try:
+                    delta = np.linalg.solve(jtj + lam * np.diag(diag), -jtf)
+                    p.theta = theta + delta
+                    p.clamp()
+                    trial = p.theta.copy()
+                    g = residual(trial)
+                except (ShadeEditError, np.linalg.LinAlgError):
+                    lam *= 10
+                    continue
+                new = float(g @ g)
+                if np.isfinite(new) and new < cost:
+                    theta, f, cost = trial, g, new
+                    lam = max(lam / 10, 1e-7)
+                    break
+                lam *= 10
+            else:
+                break
+            self.result.history.append(cost)
+            self.result.objective.append(cost)
+            self.result.sigmas.append(0.0)
+            self.bar.update(1)
+            self.bar.set_postfix(loss=f"{cost:.3g}", sigma="LM")
+        p.theta = theta
+        return r.render_all(p)
 
     def _stage(self, k: int, stage: int) -> None:
         p, r = self.problem, self.renderer

@@ -125,6 +125,14 @@ class View:
         return loss, 2 * w * cover * blur(m * d / safe, sigma) / total
 
 
+    def residual(self, image: np.ndarray) -> np.ndarray:
+        """An image target's unblurred loss as a sum of squares: the flat vector whose
+        squared norm is :meth:`loss` at ``sigma = 0`` (what a Gauss-Newton step fits)."""
+        c = self.weights[..., None]
+        total = 3 * max(float(self.weights.sum()), 1e-12)
+        return (np.sqrt(self.weight / total) * (c * (image - self.want))).ravel()
+
+
 # --------------------------------------------------------------------------- checking
 def _numbers(value, name: str, negative: bool = False) -> np.ndarray:
     """``value`` as a float64 array: real numbers only, finite, and >= 0 unless ``negative``."""
