@@ -216,3 +216,31 @@ def test_a_drag_in_progress_never_evaluates_its_stack_from_scratch(monkeypatch):
         drag.preview(s.surface.project_np([source + (t, 0, t)])[0])
     drag.commit()
     assert full and set(full) == {16}, full
+
+
+def test_a_move_looks_its_stack_up_by_the_kept_keys(monkeypatch):
+    # A stack's key hashes every edit of it (hundreds late in a session): a move of a drag
+    # asks for its stack and the one below several times, and must make one new key (its
+    # own newest edit's), finding the others among the kept ones.
+    from mi_shadeedit.edits import field
+
+    s = se.Session(SPHERE_XML, width=32, height=32)
+    rng = np.random.default_rng(4)
+    for _ in range(6):
+        a = rng.normal(size=3)
+        a /= np.linalg.norm(a)
+        b = a + 0.05 * rng.normal(size=3)
+        s.drag(a, b / np.linalg.norm(b), radius=0.3)
+    source = s.editable().rest[100]
+    drag = s.begin_drag(source, radius=0.3)
+    drag.preview(s.surface.project_np([source + (0.01, 0, 0.01)])[0])
+    made = []
+    real = field.StackKey.__new__
+    monkeypatch.setattr(field.StackKey, "__new__", lambda cls, *a: made.append(1) or
+                        real(cls, *a))
+    for t in np.linspace(0.02, 0.1, 5):
+        drag.preview(s.surface.project_np([source + (t, 0, t)])[0])
+    drag.commit()
+    assert len(made) == 5, made  # one a move
+    kept = s.editable().field
+    assert kept._key("sequential", list(s.edits.drags)[:-1]) in kept._cache

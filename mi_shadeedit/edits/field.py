@@ -22,8 +22,10 @@ asking for it exactly later adds them.
 
 from __future__ import annotations
 
+import operator
 import weakref
 from dataclasses import dataclass
+from itertools import islice
 
 import numpy as np
 
@@ -150,7 +152,7 @@ class LookupField:
         With ``exact`` false its lattices may be left out (a drag in progress: the faces
         the newest edit reaches then show their corners' interpolation).
         """
-        key = StackKey((mode, *drags)) if drags else ()
+        key = self._key(mode, drags)
         cached = self._kept(key)
         if cached is not None:
             self._touch(key)
@@ -163,17 +165,18 @@ class LookupField:
         else:
             # From the longest stack below this one that is kept, one edit at a time.
             start = len(drags) - 1
-            below = StackKey((mode, *drags[:start]))
+            below = self._key(mode, drags[:start])
             while start > 0 and below not in self._cache:
                 start -= 1
-                below = StackKey((mode, *drags[:start]))
+                below = self._key(mode, drags[:start])
             base = self._kept(below) if start else self._cache[()]
             self._touch(base.key)  # the base of a drag in progress stays whole
             for k in range(start + 1, len(drags) + 1):
                 if not base.exact:
                     base = self._add_lattices(base)
                 last = k == len(drags)
-                base = self._extend(base, StackKey((mode, *drags[:k])), exact or not last)
+                base = self._extend(base, key if last else StackKey((mode, *drags[:k])),
+                                    exact or not last)
                 self._remember(base)
             state = base
         self._remember(state)
@@ -358,6 +361,19 @@ class LookupField:
         return State(key, p, n, lattice)
 
     # ------------------------------------------------------------ caching
+    def _key(self, mode: str, drags) -> tuple:
+        """The key of the stack ``drags``: the very key of a kept state where one holds these
+        edits (a new key hashes every edit of its stack, hundreds late in a session, and
+        each move of a drag asks for its stack and the one below it several times)."""
+        if not len(drags):
+            return ()
+        size = len(drags) + 1
+        for key in reversed(self._recent):
+            if len(key) == size and key[0] == mode and all(map(operator.is_, drags,
+                                                               islice(key, 1, None))):
+                return key
+        return StackKey((mode, *drags))
+
     def _kept(self, key: tuple) -> State | None:
         """The kept state of ``key``, whole (None: not kept)."""
         entry = self._cache.get(key)
