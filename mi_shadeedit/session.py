@@ -27,6 +27,7 @@ from .errors import ShadeEditError
 from .keyframes import KeyTable
 from .loading import load_dict, load_scene
 from .picking import cast, nearest_on_screen
+from .threads import limit_blas
 from .values import choice, mitsuba_message, number, point3, show, string
 
 #: The keyword arguments a drag takes besides its points (see :meth:`Session.drag`).
@@ -152,6 +153,7 @@ class Session:
         if shape is not None:
             string(shape, "shape", "a shape id (a string)")
         register(variant)
+        limit_blas()
         path = _scene_file(scene_path)
         self.scene_path = path
         try:
