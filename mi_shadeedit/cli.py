@@ -400,14 +400,19 @@ def _add_edit(sub) -> None:
 def cmd_new(args) -> None:
     import shlex
 
-    from .newscene import write_scene
+    from .newscene import AZIMUTH, write_scene
 
+    up = args.up or "z"
     count = write_scene(args.mesh, args.output, resolution=args.resolution, spp=args.spp,
-                        up=args.up, force=args.force, variant=args.variant)
+                        up=up, force=args.force, variant=args.variant)
     shown = one_line(str(args.output))
     print(f"wrote {shown}: {one_line(Path(args.mesh).name)} ({count} vertices) with the"
           f" shadeedit material, a framed camera and a light; next:"
           f" shadeedit render {shlex.quote(shown)} -o out.png")
+    # Which way a file's mesh stands and faces is not in the file: say what was assumed.
+    guess = "" if args.up else " (lying on its side? many OBJ files are y-up: --up y)"
+    print(f"  the mesh is taken as {up}-up{guess}; to see another side, render with"
+          f" -D azimuth=DEGREES (default {AZIMUTH:g})")
 
 
 _NEW_HELP = """Write a Mitsuba scene for your own mesh (PLY or OBJ): the shadeedit material on it, a
@@ -431,7 +436,7 @@ def _add_new(sub) -> None:
                    help="the scene's image size (default: 512x512)")
     n.add_argument("--spp", type=_spp, default=16,
                    help="the scene's samples per pixel (default: 16)")
-    n.add_argument("--up", choices=("z", "y"), default="z",
+    n.add_argument("--up", choices=("z", "y"), default=None,
                    help="the mesh file's up axis (default: z, as in the bundled scenes; many"
                         " OBJ files are y-up)")
     n.add_argument("--force", action="store_true", help="overwrite the scene file if it"

@@ -171,3 +171,15 @@ def test_bad_input_is_one_line(tmp_path, capsys, case, words):
     assert len(lines) == 1 and lines[0].startswith("shadeedit: error: "), err
     assert words in lines[0], lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_it_says_which_way_up_it_took_the_mesh(tmp_path, capsys):
+    """A file does not say which way its mesh stands: the default (z) comes with the hint
+    for y-up files, an explicit --up without it; both say how to turn the camera."""
+    p, f, _ = torus()
+    write_ply(tmp_path / "ring.ply", p, f)
+    out = _new(capsys, tmp_path / "ring.ply", tmp_path / "a.xml")
+    assert "taken as z-up (lying on its side? many OBJ files are y-up: --up y)" in out
+    assert "-D azimuth=DEGREES (default 35)" in out
+    out = _new(capsys, tmp_path / "ring.ply", tmp_path / "b.xml", "--up", "y")
+    assert "taken as y-up;" in out and "lying on its side" not in out
