@@ -200,8 +200,10 @@ class EditableShape:
             length = self.surface.drag_length(a, b)
             if not np.isfinite(length):
                 raise ShadeEditError(
-                    f"shape {self.id!r}: the drag's target is on another part of the mesh than"
-                    " its source (an edit moves shading along the surface)")
+                    f"shape {self.id!r}: the drag's target cannot be reached along the surface"
+                    " from its source: it is on another part of the mesh, or beyond what one"
+                    " chart around the source covers (past a hole, on the far side); an edit"
+                    " moves shading along the surface, so drag a shorter way")
             kernel_args["radius"] = DEFAULT_RADIUS_FACTOR * length or 1e-6 * self.surface.size
         return Drag(a, b, **kernel_args)
 

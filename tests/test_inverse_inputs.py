@@ -236,3 +236,19 @@ def test_the_image_tools_check_their_inputs(world):
         inv.iou(np.ones((R, R), bool), np.ones((3, 3), bool))
     with pytest.raises(ShadeEditError, match="needs a Session"):
         inv.coverage(None)
+
+
+def test_a_black_target_is_solved_not_a_crash(world):
+    """An all-black target: psnr against it is -inf (not a math error), and a solve that
+    chooses its own count runs: a drag can look every point up on the unlit side."""
+    s, cam, image, _ = world
+    black = np.zeros_like(image)
+    assert inv.psnr(image, black) == -math.inf and inv.psnr(black, black) == math.inf
+    before = len(s.edits)
+    try:
+        res = inv.solve(s, [inv.Target(black, cam)], iterations=4, progress=False)
+        assert res.edits and len(s.edits) == before + len(res.edits)
+        assert s.render(spp=2, sensor=cam).mean() < 0.1 * image.mean()
+    finally:
+        while len(s.edits) > before:
+            s.undo()

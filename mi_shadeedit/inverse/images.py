@@ -78,7 +78,10 @@ def psnr(image: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = Non
     if peak is None:
         peak = float(b[m].max())
     mse = float(np.mean((a[m] - b[m]) ** 2))
-    return math.inf if mse == 0 else 10 * math.log10(peak**2 / mse)
+    if mse == 0:
+        return math.inf
+    # A black reference (peak 0) matched by anything else: infinitely far, not an error.
+    return 10 * math.log10(peak**2 / mse) if peak != 0 else -math.inf
 
 
 def highlight(image: np.ndarray, base: np.ndarray, mask: np.ndarray | None = None,
