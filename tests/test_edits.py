@@ -193,18 +193,24 @@ def test_stacks_kept_as_rows_come_back_bit_for_bit():
     assert stored_as_rows > 0
 
 
+def _sphere_with_drags(count: int, seed: int):
+    """The demo's sphere mesh with ``count`` short random drags (radius 0.3) pushed."""
+    s = se.Session(SPHERE_XML, width=32, height=32)
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        a = rng.normal(size=3)
+        a /= np.linalg.norm(a)
+        b = a + 0.05 * rng.normal(size=3)
+        s.drag(a, b / np.linalg.norm(b), radius=0.3)
+    return s
+
+
 def test_a_drag_in_progress_never_evaluates_its_stack_from_scratch(monkeypatch):
     # Every move of the newest drag extends the cached state of the older ones; none may be
     # evicted while the drag moves (that made each move of a 16-drag stack cost 10x).
     from mi_shadeedit.edits.field import LookupField
 
-    s = se.Session(SPHERE_XML, width=32, height=32)
-    rng = np.random.default_rng(3)
-    for _ in range(16):
-        a = rng.normal(size=3)
-        a /= np.linalg.norm(a)
-        b = a + 0.05 * rng.normal(size=3)
-        s.drag(a, b / np.linalg.norm(b), radius=0.3)
+    s = _sphere_with_drags(16, seed=3)
     full = []
     real = LookupField._extend
     # Each move extends the cached 16-drag stack by its newest drag: one extension a move.
@@ -224,13 +230,7 @@ def test_a_move_looks_its_stack_up_by_the_kept_keys(monkeypatch):
     # own newest edit's), finding the others among the kept ones.
     from mi_shadeedit.edits import field
 
-    s = se.Session(SPHERE_XML, width=32, height=32)
-    rng = np.random.default_rng(4)
-    for _ in range(6):
-        a = rng.normal(size=3)
-        a /= np.linalg.norm(a)
-        b = a + 0.05 * rng.normal(size=3)
-        s.drag(a, b / np.linalg.norm(b), radius=0.3)
+    s = _sphere_with_drags(6, seed=4)
     source = s.editable().rest[100]
     drag = s.begin_drag(source, radius=0.3)
     drag.preview(s.surface.project_np([source + (0.01, 0, 0.01)])[0])
