@@ -237,7 +237,7 @@ def _console_script() -> str:
 
 @pytest.mark.parametrize("delay", STARTUP_DELAYS)
 def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
-    """SIGINT at any moment of the start: status 130, exactly one line, nothing written.
+    """SIGINT at any moment of the start: status 130, exactly one visible line, nothing written.
 
     Before the package runs any code, the start-up hook ``_0_shadeedit_interrupt.pth``
     (installed by setup.py, editable installs included) handles it; nothing here times how
@@ -264,7 +264,9 @@ def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
     err = stderr.decode(errors="replace")
     assert "Traceback" not in err and "Fatal Python error" not in err, err
     assert proc.returncode == 130, (proc.returncode, err)
-    assert err.splitlines() == ["shadeedit: interrupted; nothing was written"], err
+    # What a terminal shows: on a fast machine the render has begun by 0.5 s, and its progress
+    # bar, drawn and then erased with carriage returns, is in the raw text but not on screen.
+    assert visible_lines(err) == ["shadeedit: interrupted; nothing was written"], err
     assert stdout == b""
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no output, no temporary file
 
