@@ -220,7 +220,7 @@ class Shot:
         poses, rigid = self._poses(shape)
         fresh = refine_for_poses(surface, editable.surface, drags, mode, state.p, state.n,
                                  editable.faces, changed, poses, rigid)
-        lattice = fresh if base is None else Lattice.merge(base.without(reached), fresh)
+        lattice = fresh if base is None else Lattice.merge(base, fresh, drop=reached)
         cache[key] = lattice
         if len(cache) > 2 * LOCATED_CACHE:
             cache.popitem(last=False)

@@ -326,7 +326,7 @@ class LookupField:
             private[base.lattice.faces] = True
         fresh = refine(faces, state.p[corners], state.n[corners], evaluate, self.edge[faces],
                        surface.size, shared=(all_faces, private))
-        lattice = Lattice.merge(base.lattice.without(faces), fresh)
+        lattice = Lattice.merge(base.lattice, fresh, drop=faces)
         exact = State(state.key, state.p, state.n, lattice, state.base_key, state.reached,
                       faces)
         if state.key in self._cache:

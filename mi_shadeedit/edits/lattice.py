@@ -262,21 +262,34 @@ class Lattice:
         return Lattice(self.faces[keep], res, new_offset, self.p[rows], self.n[rows], checked)
 
     @staticmethod
-    def merge(a: Lattice, b: Lattice) -> Lattice:
-        """Both sets of lattices (faces of ``b`` replace those of ``a``)."""
-        a = a.without(b.checked)
-        faces = np.concatenate([a.faces, b.faces])
+    def merge(a: Lattice, b: Lattice, drop: np.ndarray | None = None) -> Lattice:
+        """Both sets of lattices (faces of ``b`` replace those of ``a``; ``a``'s faces in
+        ``drop`` are left out too: ``merge(a.without(drop), b)`` without its copy).
+
+        The samples are gathered once from ``a`` and ``b`` into the result: no concatenated
+        or subset copy of either (each is 48 bytes a sample, hundreds of MB after a broad
+        edit on a big mesh).
+        """
+        keep = ~is_member(a.faces, b.checked)
+        if drop is not None:
+            keep &= ~is_member(a.faces, drop)
+        faces = np.concatenate([a.faces[keep], b.faces])
         order = np.argsort(faces, kind="stable")
-        res = np.concatenate([a.res, b.res])[order]
+        res = np.concatenate([a.res[keep], b.res])[order]
         sizes = (res + 1) * (res + 2) // 2
-        offsets = np.concatenate([a.offset, b.offset + a.samples])[order]
-        p, n = np.concatenate([a.p, b.p]), np.concatenate([a.n, b.n])
+        # Rows of the samples in a.p followed by b.p (not made: gathered from each below).
+        offsets = np.concatenate([a.offset[keep], b.offset + a.samples])[order]
         rows = _ranges(offsets, sizes)
+        from_a = rows < a.samples
+        p, n = np.empty((len(rows), 3)), np.empty((len(rows), 3))
+        p[from_a], n[from_a] = a.p[rows[from_a]], a.n[rows[from_a]]
+        from_b = ~from_a
+        p[from_b], n[from_b] = b.p[rows[from_b] - a.samples], b.n[rows[from_b] - a.samples]
         new_offset = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) \
             if len(res) else np.zeros(0, np.int64)
         # Only b's checked faces are kept: a union over a long session grows with every edit
         # (a sort of up to every face per commit) and nothing needs it.
-        return Lattice(faces[order], res, new_offset, p[rows], n[rows], b.checked)
+        return Lattice(faces[order], res, new_offset, p, n, b.checked)
 
 
 #: Faces refined together (each step's arrays hold their samples).

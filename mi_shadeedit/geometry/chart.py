@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ShadeEditError
 from .surface import SurfacePoints
-from .topology import MeshTopology, cross
+from .topology import BLOCK, MeshTopology, cross
 
 __all__ = ["MeshChart", "build_chart", "walk_numpy"]
 
@@ -152,7 +152,8 @@ class MeshChart:
     faces
         Sorted ``(Fp,)`` indices of the mesh faces in the chart.
     corners
-        ``(Fp, 3, 2)`` chart coordinates of each face's corners (in the mesh's corner order).
+        ``(Fp, 3, 2)`` chart coordinates of each face's corners (in the mesh's corner order),
+        made from :attr:`vertex_coords` by :attr:`corner_rows`.
     radius
         The chart is complete up to this distance from O in chart coordinates: every surface
         point with :math:`|u| <` ``radius`` connected to O inside the patch is in a chart face
@@ -161,19 +162,28 @@ class MeshChart:
         Welded vertices on the patch's open border (where it was cut off).
     """
 
-    def __init__(self, topology: MeshTopology, origin, axes, faces, corners, radius, boundary,
-                 vertices, coords):
+    def __init__(self, topology: MeshTopology, origin, axes, faces, corner_rows, radius,
+                 boundary, vertices, coords):
         self.topology = topology
         self.origin = origin
         self.axes = axes
         self.faces = faces
-        self.corners = corners
+        #: ``(Fp, 3)`` int32: each face's corners as rows of :attr:`vertex_coords` (a
+        #: vertex has one chart point, so the corners are never stored twice: 48 bytes a
+        #: face less, ~45 MB for a chart over half of a 1e6-vertex mesh).
+        self.corner_rows = corner_rows
         self.radius = radius
         self.boundary = boundary
         #: Welded vertex ids in the chart and their coordinates.
         self.vertices = vertices
         self.vertex_coords = coords
         self._walk_data = None
+
+    @property
+    def corners(self) -> np.ndarray:
+        """``(Fp, 3, 2)`` chart coordinates of each face's corners (in the mesh's corner
+        order; made anew at each call from :attr:`vertex_coords`)."""
+        return np.take(self.vertex_coords, self.corner_rows, axis=0)
 
     def __repr__(self) -> str:
         return (f"MeshChart({len(self.faces)} faces about {np.round(self.origin, 4).tolist()},"
@@ -193,7 +203,8 @@ class MeshChart:
         out = np.full((len(loc), 2), np.nan)
         ok = np.flatnonzero(loc >= 0)
         b = np.take(np.asarray(bary, np.float64), ok, axis=0)
-        c = np.take(self.corners, np.take(loc, ok), axis=0)
+        c = np.take(self.vertex_coords, np.take(self.corner_rows, np.take(loc, ok), axis=0),
+                    axis=0)
         out[ok] = b[:, 0:1] * c[:, 0] + b[:, 1:2] * c[:, 1] + b[:, 2:3] * c[:, 2]
         return out
 
@@ -223,7 +234,7 @@ class MeshChart:
 
         sources = np.unique(self._untrusted_corners[which])
         if not len(sources):
-            return np.full(self.corners.shape[:2], np.inf)
+            return np.full(self.corner_rows.shape, np.inf)
         away = dijkstra(self._graph, directed=True, indices=sources, min_only=True)
         return away[: self._local_count][self._trusted_corners]
 
@@ -298,18 +309,22 @@ class MeshChart:
         """Every vertex of the chart, as surface points."""
         return self._welded_points(self.vertices)
 
-    def walk_data(self) -> tuple[np.ndarray, np.ndarray]:
+    def walk_data(self, keep: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Per chart face: corner 0's coordinates ``(Fp, 2)`` and the inverse of the edge
-        matrix ``(Fp, 2, 2)`` (chart point -> barycentrics 1 and 2)."""
-        if self._walk_data is None:
-            c = self.corners
-            e1, e2 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]
-            det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-            det = np.where(det == 0, np.finfo(np.float64).tiny, det)
-            inv = np.stack([np.stack([e2[:, 1], -e2[:, 0]], 1),
-                            np.stack([-e1[:, 1], e1[:, 0]], 1)], 1) / det[:, None, None]
-            self._walk_data = (np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(inv))
-        return self._walk_data
+        matrix ``(Fp, 2, 2)`` (chart point -> barycentrics 1 and 2). Kept on the chart for
+        later calls unless ``keep`` is false (the Dr.Jit walk keeps its own copy)."""
+        if self._walk_data is not None:
+            return self._walk_data
+        c = self.corners
+        e1, e2 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]
+        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        det = np.where(det == 0, np.finfo(np.float64).tiny, det)
+        inv = np.stack([np.stack([e2[:, 1], -e2[:, 0]], 1),
+                        np.stack([-e1[:, 1], e1[:, 0]], 1)], 1) / det[:, None, None]
+        data = (np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(inv))
+        if keep:
+            self._walk_data = data
+        return data
 
     def walk(self, face: np.ndarray, bary: np.ndarray, target: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -415,12 +430,10 @@ def build_chart(topology: MeshTopology, face: int, bary, axis, reach: float) -> 
     lp = local_corners[placed]
     cut = near[~placed]  # faces the patch was cut off at
     # Trusted faces: wound as O's face, not crushed, connected to O's face through such.
-    cu = u[lp]
-    area2 = ((cu[:, 1, 0] - cu[:, 0, 0]) * (cu[:, 2, 1] - cu[:, 0, 1])
-             - (cu[:, 1, 1] - cu[:, 0, 1]) * (cu[:, 2, 0] - cu[:, 0, 0]))
-    f3 = P[topology.faces[patch]]
-    area3 = np.linalg.norm(cross(f3[:, 1] - f3[:, 0], f3[:, 2] - f3[:, 0]), axis=1)
+    area2 = _chart_double_areas(u, lp)
+    area3 = _double_areas(P, topology.faces, patch)
     good = (area2 > area3 / AREA_RATIO) & (area2 < area3 * AREA_RATIO)
+    del area2, area3
     at = np.searchsorted(patch, face)
     if not (at < len(patch) and patch[at] == face):
         raise ShadeEditError("the chart's origin face could not be placed")
@@ -435,27 +448,49 @@ def build_chart(topology: MeshTopology, face: int, bary, axis, reach: float) -> 
                      shape=(len(patch), len(patch)))
     _, label = connected_components(adj, directed=False)
     trusted = label == label[at]
-    faces, corners = patch[trusted], cu[trusted]
+    faces = patch[trusted]
     # Open border: placed vertices of live faces not in the patch (where it was cut off).
     border = np.unique(to_local[topology.faces[cut]])
     border = border[(border >= 0)]
     border = border[reached[border]]
     radius = float(np.sqrt((u[border] ** 2).sum(1)).min()) if len(border) else np.inf
     axes = np.stack([t1, t2, n_face])
-    chart = MeshChart(topology, o, axes, faces, corners, radius, cand[border],
+    # Each chart face's corners as rows of its vertex_coords (the chart stores a point per
+    # vertex; a distance per vertex, not per corner, decides which faces an edit reaches).
+    row = np.full(len(u), -1, np.int32)
+    row[np.flatnonzero(reached)] = np.arange(int(reached.sum()), dtype=np.int32)
+    chart = MeshChart(topology, o, axes, faces, row[lp[trusted]], radius, cand[border],
                       cand[np.flatnonzero(reached)], u[np.flatnonzero(reached)])
-    # What the kernel's taper needs: the untrusted faces' corners and the local graph.
+    # What the kernel's taper needs: the untrusted faces' corners and the local graph
+    # (local vertex indices, int32: half the memory).
     chart.untrusted = int(len(patch) - trusted.sum())
     chart._untrusted_corners = lp[~trusted]
     chart._untrusted_coords = u[lp[~trusted]]
-    chart._trusted_corners = lp[trusted]
-    # Each chart face's corners as rows of its vertex_coords (a distance per vertex, not
-    # per corner, decides which faces an edit reaches).
-    row = np.full(len(u), -1, np.int32)
-    row[np.flatnonzero(reached)] = np.arange(int(reached.sum()), dtype=np.int32)
-    chart.corner_rows = row[lp[trusted]]
+    chart._trusted_corners = lp[trusted].astype(np.int32)
     chart._graph, chart._local_count = graph, m
     return chart
+
+
+def _chart_double_areas(u: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Signed doubled area in the chart of each face whose corners are the rows
+    ``corners`` ``(K, 3)`` of ``u``, a block of faces at a time (whole-patch temporaries
+    are hundreds of MB on a big mesh)."""
+    out = np.empty(len(corners))
+    for at in range(0, len(corners), BLOCK):
+        cu = u[corners[at:at + BLOCK]]
+        out[at:at + BLOCK] = ((cu[:, 1, 0] - cu[:, 0, 0]) * (cu[:, 2, 1] - cu[:, 0, 1])
+                              - (cu[:, 1, 1] - cu[:, 0, 1]) * (cu[:, 2, 0] - cu[:, 0, 0]))
+    return out
+
+
+def _double_areas(P: np.ndarray, faces: np.ndarray, which: np.ndarray) -> np.ndarray:
+    """Doubled area on the mesh of the faces ``which``, a block at a time."""
+    out = np.empty(len(which))
+    for at in range(0, len(which), BLOCK):
+        f3 = P[faces[which[at:at + BLOCK]]]
+        out[at:at + BLOCK] = np.linalg.norm(cross(f3[:, 1] - f3[:, 0], f3[:, 2] - f3[:, 0]),
+                                            axis=1)
+    return out
 
 
 def walk_numpy(chart: MeshChart, face: np.ndarray, bary: np.ndarray, target: np.ndarray,

@@ -88,7 +88,7 @@ def walk_dr(chart: MeshChart, face: np.ndarray, bary: np.ndarray, target: np.nda
     arrays = _arrays(chart.topology)
     data = getattr(chart, "_walk_dr", None)
     if data is None:
-        c0, inv = chart.walk_data()
+        c0, inv = chart.walk_data(keep=False)  # Dr.Jit's copies below are the ones kept
         data = chart._walk_dr = (
             Int32(aligned(chart.faces.astype(np.int32))),
             Int32(aligned(np.arange(len(chart.faces), dtype=np.int32))),

@@ -1,0 +1,80 @@
+"""Sample lattices kept across edits: merging the newest edit's onto the stack's below.
+
+``Lattice.merge(a, b, drop)`` gathers each face's samples straight from ``a`` or ``b`` (no
+concatenated or subset copies: hundreds of MB after a broad edit on a 1e6-vertex mesh). It
+must be exactly what the obvious reading says: every face of ``b``, with its samples, and
+every face of ``a`` that is neither in ``drop`` nor looked at by ``b``'s refinement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mi_shadeedit.edits.lattice import Lattice
+
+
+def _lattice(rng, faces, checked=()) -> Lattice:
+    """Lattices of random resolutions (2-5) on ``faces`` with random samples."""
+    faces = np.sort(np.asarray(faces, np.int64))
+    res = rng.integers(2, 6, len(faces)).astype(np.int64)
+    sizes = (res + 1) * (res + 2) // 2
+    offset = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    total = int(sizes.sum())
+    return Lattice(faces, res, offset, rng.normal(size=(total, 3)), rng.normal(size=(total, 3)),
+                   np.union1d(faces, np.asarray(checked, np.int64)))
+
+
+def _per_face(lat: Lattice) -> dict:
+    """face -> (R, its positions, its normals)."""
+    out = {}
+    for f, r, o in zip(lat.faces, lat.res, lat.offset):
+        size = (r + 1) * (r + 2) // 2
+        out[int(f)] = (int(r), lat.p[o:o + size], lat.n[o:o + size])
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_merge_keeps_bs_faces_and_as_others(seed):
+    rng = np.random.default_rng(seed)
+    a = _lattice(rng, rng.choice(60, 25, replace=False))
+    b = _lattice(rng, rng.choice(60, 12, replace=False), checked=rng.choice(60, 8))
+    drop = rng.choice(60, 10, replace=False)
+
+    merged = Lattice.merge(a, b, drop=drop)
+
+    pa, pb = _per_face(a), _per_face(b)
+    expect = {f: v for f, v in pa.items() if f not in set(drop) and f not in set(b.checked)}
+    expect.update(pb)
+    got = _per_face(merged)
+    assert list(merged.faces) == sorted(expect)  # sorted, each face once
+    for f, (r, p, n) in expect.items():
+        assert got[f][0] == r
+        np.testing.assert_array_equal(got[f][1], p)
+        np.testing.assert_array_equal(got[f][2], n)
+    np.testing.assert_array_equal(merged.checked, b.checked)
+    assert merged.samples == sum(len(p) for _, p, _ in expect.values())  # nothing left over
+
+
+def test_merge_with_drop_is_merge_of_without():
+    rng = np.random.default_rng(7)
+    a = _lattice(rng, rng.choice(200, 90, replace=False))
+    b = _lattice(rng, rng.choice(200, 40, replace=False), checked=rng.choice(200, 30))
+    drop = rng.choice(200, 50, replace=False)
+    one, two = Lattice.merge(a, b, drop=drop), Lattice.merge(a.without(drop), b)
+    for name in ("faces", "res", "offset", "p", "n", "checked"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+
+
+def test_merge_onto_nothing_and_of_nothing():
+    rng = np.random.default_rng(3)
+    b = _lattice(rng, [3, 9, 4])
+    for merged in (Lattice.merge(Lattice.empty(), b), Lattice.merge(Lattice.empty(), b,
+                                                                   drop=[4])):
+        np.testing.assert_array_equal(merged.faces, [3, 4, 9])
+        np.testing.assert_array_equal(merged.p, np.concatenate(
+            [_per_face(b)[f][1] for f in (3, 4, 9)]))
+    a = _lattice(rng, [1, 2])
+    kept = Lattice.merge(a, Lattice.empty(), drop=[2])
+    np.testing.assert_array_equal(kept.faces, [1])
+    np.testing.assert_array_equal(kept.p, _per_face(a)[1][1])
