@@ -28,7 +28,7 @@ def _lattice(rng, faces, checked=()) -> Lattice:
 def _per_face(lat: Lattice) -> dict:
     """face -> (R, its positions, its normals)."""
     out = {}
-    for f, r, o in zip(lat.faces, lat.res, lat.offset):
+    for f, r, o in zip(lat.faces, lat.res, lat.offset, strict=True):
         size = (r + 1) * (r + 2) // 2
         out[int(f)] = (int(r), lat.p[o:o + size], lat.n[o:o + size])
     return out

@@ -153,11 +153,9 @@ class Placed:
 
 
 _PLACED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-#: Placed edits kept per surface (a drag in progress makes one per move) ...
+#: Placed edits kept per surface (a drag in progress makes one per move); those whose
+#: charts the surface let go of (its chart budget) go too.
 PLACED_CACHE = 64
-#: ... and the memory the charts they hold may take (tens of MB each on a big mesh; the
-#: surface's own chart budget): an evicted chart must not stay alive through them.
-PLACED_CHART_BUDGET = 256 * 2**20
 #: Per surface, each edit's footprint: a ball in space holding every point it moves. Kept
 #: for every edit ever placed (four numbers each), so that an edit far from some points
 #: never needs its chart again for them (a long session's old edits, their charts evicted).
@@ -225,6 +223,9 @@ def place(edit: Edit, surface: Surface) -> Placed:
     start = np.linalg.norm(np.subtract(edit.center, edit.origin))
     reach = np.inf if unbounded else CHART_MARGIN * (start + edit.radius)
     center_sp = surface.project(center_point)
+    # A chart about to be built: old charts go first, and the placed edits holding them.
+    surface.make_room_for_chart(edit.origin, edit.axis, reach)
+    _drop_unkept(memo, surface)
     while True:
         chart = surface.chart(edit.origin, edit.axis, reach)
         c = chart.coords(center_sp)[0]
@@ -257,18 +258,21 @@ def place(edit: Edit, surface: Surface) -> Placed:
     placed.prepare_taper(surface)
     memo[edit] = placed
     _evict(memo)
+    _drop_unkept(memo, surface)
     return placed
 
 
-def _evict(memo: OrderedDict) -> None:
-    """Drop the least recently used placed edits beyond the count or the charts' budget."""
-    def held() -> int:
-        charts = {id(p.chart): p.chart for p in memo.values()}
-        return sum(getattr(c, "nbytes", 0) for c in charts.values())
+def _drop_unkept(memo: OrderedDict, surface: Surface) -> None:
+    """Drop the placed edits whose charts the surface let go of (its budget is the one
+    that counts: an evicted chart must not stay alive through them), but the newest."""
+    for edit in list(memo)[:-1]:
+        if not surface.keeps_chart(memo[edit].chart):
+            del memo[edit]
 
+
+def _evict(memo: OrderedDict) -> None:
+    """Drop the least recently used placed edits beyond the count."""
     while len(memo) > PLACED_CACHE:
-        memo.popitem(last=False)
-    while len(memo) > 1 and held() > PLACED_CHART_BUDGET:
         memo.popitem(last=False)
 
 

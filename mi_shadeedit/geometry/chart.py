@@ -271,11 +271,14 @@ class MeshChart:
 
     @property
     def nbytes(self) -> int:
-        """About the memory it holds: its own arrays, twice over (the walk's Dr.Jit copies
-        and the taper's data are made from them when first needed)."""
+        """About the memory it holds: its own arrays twice over (the walk's Dr.Jit copies
+        and the taper's data are made from them when first needed) and its edge graph."""
         if getattr(self, "_nbytes", None) is None:  # counted once: it is asked often
+            graph = getattr(self, "_graph", None)
             self._nbytes = 2 * sum(v.nbytes for v in vars(self).values()
-                                   if isinstance(v, np.ndarray))
+                                   if isinstance(v, np.ndarray)) + (
+                0 if graph is None else
+                graph.data.nbytes + graph.indices.nbytes + graph.indptr.nbytes)
         return self._nbytes
 
     def add_nbytes(self, count: int) -> None:

@@ -547,20 +547,32 @@ class MeshSurface(Surface):
             self._welded = MeshTopology(self.positions, self.faces, live)
         return self._welded
 
+    @staticmethod
+    def _chart_key(origin, axis) -> tuple:
+        return (tuple(float(v) for v in np.asarray(origin, np.float64).ravel()),
+                None if axis is None else tuple(float(v) for v in np.ravel(axis)))
+
+    def _kept_chart(self, key: tuple, reach: float) -> MeshChart | None:
+        cached = self._charts.get(key)
+        if cached is not None and (cached.radius >= reach or np.isinf(cached.radius)):
+            return cached
+        return None
+
     def chart(self, origin, axis=None, reach: float = np.inf) -> MeshChart:
         """The chart around the surface point nearest ``origin`` (:mod:`.chart`), complete at
         least to ``reach`` (or over the whole part of the mesh it is on). Charts are kept per
-        origin and axis and grown when a larger reach is asked for."""
-        key = (tuple(float(v) for v in np.asarray(origin, np.float64).ravel()),
-               None if axis is None else tuple(float(v) for v in np.ravel(axis)))
-        cached = self._charts.get(key)
-        if cached is not None and (cached.radius >= reach or np.isinf(cached.radius)):
+        origin and axis, within :attr:`CHART_BUDGET`, and grown when a larger reach is asked
+        for."""
+        key = self._chart_key(origin, axis)
+        cached = self._kept_chart(key, reach)
+        if cached is not None:
             self._charts.move_to_end(key)
             return cached
         at = self.project(np.asarray(key[0])[None])
         if not np.isfinite(at.p).all():
             raise self._error(f"a chart origin must be finite, got {list(key[0])}")
         topology = self.topology
+        self._make_room()
         limit = 1.25 * reach + 2 * topology.edge_length
         while True:
             chart = build_chart(topology, int(at.face[0]), at.bary[0], key[1], limit)
@@ -569,10 +581,27 @@ class MeshSurface(Surface):
             limit = max(1.5 * limit, 1.25 * reach)
         self._charts[key] = chart
         self._charts.move_to_end(key)
+        self._last_chart_bytes = chart.nbytes
         held = sum(c.nbytes for c in self._charts.values())
         while len(self._charts) > 1 and held > self.CHART_BUDGET:
             held -= self._charts.popitem(last=False)[1].nbytes
         return chart
+
+    def _make_room(self) -> None:
+        """Let go of the least recently used charts until one as large as the last one made
+        fits in the budget too: a chart over half of a 1e6-vertex mesh is ~200 MB, and the
+        old ones would otherwise be held while the new one is built."""
+        expect = getattr(self, "_last_chart_bytes", 0)
+        held = sum(c.nbytes for c in self._charts.values())
+        while self._charts and held + expect > self.CHART_BUDGET:
+            held -= self._charts.popitem(last=False)[1].nbytes
+
+    def make_room_for_chart(self, origin, axis=None, reach: float = np.inf) -> None:
+        if self._kept_chart(self._chart_key(origin, axis), reach) is None:
+            self._make_room()
+
+    def keeps_chart(self, chart) -> bool:
+        return any(kept is chart for kept in self._charts.values())
 
     def drag_length(self, a, b) -> float:
         """The chart distance from ``a`` to ``b``: along the surface (inf: another part)."""

@@ -94,6 +94,16 @@ class Surface(ABC):
         """A chart around the surface point ``origin`` (``axis``: its first axis, or None),
         complete at least to ``reach`` from it where the surface allows."""
 
+    def make_room_for_chart(self, origin, axis=None, reach: float = np.inf) -> None:
+        """Before :meth:`chart` is asked for a chart it may have to build: let go of kept
+        charts to make room for it (surfaces that keep none: nothing to do)."""
+        return None
+
+    def keeps_chart(self, chart) -> bool:
+        """Whether the surface still keeps ``chart`` (one it made); True where it keeps none
+        (its charts cost nothing to hold)."""
+        return True
+
     def drag_length(self, a, b) -> float:
         """The length of a drag from ``a`` to ``b`` that its default radius scales with."""
         return float(np.linalg.norm(np.subtract(a, b)))
