@@ -326,6 +326,9 @@ class MeshSurface(Surface):
         self._topology = None
         self._welded: MeshTopology | None = None
         self._charts: OrderedDict[tuple, MeshChart] = OrderedDict()
+        #: The newest chart's :attr:`~.chart.MeshChart.nbytes`: room for another as large
+        #: is made before a chart is built.
+        self._last_chart_bytes = 0
         self._heat = None
         self._distance_fields: OrderedDict[tuple, tuple] = OrderedDict()
         #: How many per-vertex distance fields :meth:`geodesic` keeps (one per source).
@@ -579,6 +582,7 @@ class MeshSurface(Surface):
             if chart.radius >= reach or np.isinf(chart.radius):
                 break
             limit = max(1.5 * limit, 1.25 * reach)
+        chart.key = key  # keeps_chart: one look-up
         self._charts[key] = chart
         self._charts.move_to_end(key)
         self._last_chart_bytes = chart.nbytes
@@ -591,9 +595,8 @@ class MeshSurface(Surface):
         """Let go of the least recently used charts until one as large as the last one made
         fits in the budget too: a chart over half of a 1e6-vertex mesh is ~200 MB, and the
         old ones would otherwise be held while the new one is built."""
-        expect = getattr(self, "_last_chart_bytes", 0)
         held = sum(c.nbytes for c in self._charts.values())
-        while self._charts and held + expect > self.CHART_BUDGET:
+        while self._charts and held + self._last_chart_bytes > self.CHART_BUDGET:
             held -= self._charts.popitem(last=False)[1].nbytes
 
     def make_room_for_chart(self, origin, axis=None, reach: float = np.inf) -> None:
@@ -601,7 +604,7 @@ class MeshSurface(Surface):
             self._make_room()
 
     def keeps_chart(self, chart) -> bool:
-        return any(kept is chart for kept in self._charts.values())
+        return self._charts.get(getattr(chart, "key", None)) is chart
 
     def drag_length(self, a, b) -> float:
         """The chart distance from ``a`` to ``b``: along the surface (inf: another part)."""
