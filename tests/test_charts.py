@@ -229,3 +229,41 @@ def test_points_far_off_project_exactly_or_refuse_in_one_line():
     with pytest.raises(Exception, match="too far") as e:
         Edits([]).lookup([[1e300, 0.0, 0.0]], s)
     assert "\n" not in str(e.value)
+
+
+def test_charts_held_within_one_budget_and_made_again_the_same(monkeypatch):
+    """A mesh keeps its charts within one budget (the placed edits holding a chart the
+    surface let go of go too), room is made before a new chart is built, and an edit whose
+    chart was let go looks up exactly what it did (its chart is made again, bit for bit)."""
+    import gc
+    import weakref
+
+
+    surface = MeshSurface(*lumpy_sphere(3, amplitude=0.12, seed=1), name="lumpy")
+    rng = np.random.default_rng(5)
+    points = _surface_points(surface, rng, 2000)
+    a, b, c = surface.project_np([[0.0, 0.0, 1.0], [0.1, 0.2, 1.0], [1.0, 0.0, 0.0]])
+    first, second = Drag(a, b, radius=0.5), Drag(c, b + (c - a), radius=0.5)
+    before = lookup([first], points, surface).p
+    chart = weakref.ref(place(first, surface).chart)
+    size = chart().nbytes
+    # Room for one chart: the second's is built after the first's was let go.
+    monkeypatch.setattr(MeshSurface, "CHART_BUDGET", int(1.5 * size))
+    held_while_building = []
+    import mi_shadeedit.geometry.mesh as mesh_module
+
+    original = mesh_module.build_chart
+
+    def build(*args, **kwargs):
+        gc.collect()
+        held_while_building.append(chart() is not None)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(mesh_module, "build_chart", build)
+    place(second, surface)
+    gc.collect()
+    assert held_while_building and not any(held_while_building)
+    assert chart() is None  # neither the surface nor the placed edits hold it
+    assert surface.keeps_chart(place(second, surface).chart)
+    again = lookup([first], points, surface).p  # its chart made again
+    np.testing.assert_array_equal(again, before)

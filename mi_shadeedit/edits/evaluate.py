@@ -264,8 +264,8 @@ def place(edit: Edit, surface: Surface) -> Placed:
 
 def _drop_unkept(memo: OrderedDict, surface: Surface) -> None:
     """Drop the placed edits whose charts the surface let go of (its budget is the one
-    that counts: an evicted chart must not stay alive through them), but the newest."""
-    for edit in list(memo)[:-1]:
+    that counts: an evicted chart must not stay alive through them)."""
+    for edit in list(memo):
         if not surface.keeps_chart(memo[edit].chart):
             del memo[edit]
 
