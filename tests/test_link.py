@@ -333,3 +333,39 @@ def test_the_app_serves_its_page_and_socket_to_its_own_origin_only(tmp_path):
         app.stop()
 
     _run(main())
+
+
+def test_a_page_that_goes_while_a_frame_is_on_its_way_is_let_go_quietly():
+    """The write of a frame fails after ``write_message`` returned (the page closed while it
+    was on its way): the server lets the page go, and nothing is left unread for asyncio to
+    print as "Task exception was never retrieved" with a traceback."""
+    from tornado.websocket import WebSocketClosedError
+
+    from mi_shadeedit.ui.transport import Server
+
+    closed = []
+    server = Server(lambda message: None, on_close=lambda: closed.append(True))
+
+    class Page:
+        def write_message(self, message, binary=False):
+            self.sent = asyncio.get_running_loop().create_future()
+            return self.sent
+
+    async def main():
+        page = Page()
+        server.socket = page
+        unread = []
+        asyncio.get_running_loop().set_exception_handler(lambda loop, ctx: unread.append(ctx))
+        assert server.send(b"frame")
+        page.sent.set_exception(WebSocketClosedError())
+        await asyncio.sleep(0)  # the done-callback runs
+        del page
+        import gc
+
+        gc.collect()  # an exception never retrieved is reported when its future goes
+        await asyncio.sleep(0)
+        return unread
+
+    unread = asyncio.run(main())
+    assert server.socket is None and closed == [True]
+    assert unread == []

@@ -153,11 +153,19 @@ class Server:
         if socket is None:
             return False
         try:
-            socket.write_message(message, binary=isinstance(message, bytes))
+            sent = socket.write_message(message, binary=isinstance(message, bytes))
         except Exception:  # the page went between two messages
             self._detach(socket)
             return False
+        if hasattr(sent, "add_done_callback"):
+            # The page may go while the message is on its way: the write fails later, in
+            # the future it returned (unread, asyncio prints its traceback).
+            sent.add_done_callback(functools.partial(self._sent, socket))
         return True
+
+    def _sent(self, socket, sent) -> None:
+        if not sent.cancelled() and sent.exception() is not None:
+            self._detach(socket)
 
     def send_json(self, content: dict) -> bool:
         return self.send(json.dumps(content, separators=(",", ":")))
