@@ -267,3 +267,37 @@ def test_charts_held_within_one_budget_and_made_again_the_same(monkeypatch):
     assert surface.keeps_chart(place(second, surface).chart)
     again = lookup([first], points, surface).p  # its chart made again
     np.testing.assert_array_equal(again, before)
+
+
+def test_a_charts_graph_is_scipys_own_and_its_pointer_jumping_blockwise_the_same(monkeypatch):
+    """The chart's edge graph written straight into CSR arrays is what scipy's COO
+    conversion makes (the same arrays, so Dijkstra breaks ties alike), and pointer jumping
+    a block at a time gives the same chart, bit for bit, as in one block."""
+    from scipy.sparse import csr_matrix
+
+    import mi_shadeedit.geometry.chart as chart_module
+
+    surface = MeshSurface(*lumpy_sphere(4), name="lumpy")
+    topo = surface.topology
+    rng = np.random.default_rng(2)
+    for cand in (np.arange(len(topo.positions)),
+                 np.sort(rng.choice(len(topo.positions), 700, replace=False))):
+        m = len(cand)
+        row, col, data = topo.subgraph(cand)
+        lc, w0 = rng.choice(m, 3, replace=False), rng.random(3)
+        scipys = csr_matrix((np.concatenate([data, w0, w0]),
+                             (np.concatenate([row, np.full(3, m), lc]),
+                              np.concatenate([col, lc, np.full(3, m)]))), shape=(m + 1, m + 1))
+        ours = chart_module._graph_with_source(row, col, data, m, lc, w0)
+        for name in ("indptr", "indices", "data"):
+            np.testing.assert_array_equal(getattr(ours, name), getattr(scipys, name), name)
+            assert getattr(ours, name).dtype == getattr(scipys, name).dtype
+
+    def coords(block):
+        monkeypatch.setattr(chart_module, "JUMP_BLOCK", block)
+        return MeshSurface(*lumpy_sphere(4), name="lumpy").chart(
+            surface.positions[10], None, 1.0).vertex_coords
+
+    whole = coords(1 << 20)
+    assert len(whole) > 500  # many blocks of 97
+    np.testing.assert_array_equal(coords(97), whole)

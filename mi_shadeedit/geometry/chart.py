@@ -33,6 +33,8 @@ __all__ = ["MeshChart", "build_chart", "walk_numpy"]
 
 #: Barycentric slack when deciding that a walk's target lies in the current face.
 INSIDE_EPS = 1e-12
+#: Vertices of a pointer-jumping round computed together (their 3x3 temporaries).
+JUMP_BLOCK = 1 << 16
 #: The most faces one walk crosses (a guard against chart folds; never reached on the meshes
 #: the tests use).
 MAX_STEPS = 100_000
@@ -116,22 +118,30 @@ def _place(pos, normals, parent, reached, source, corners, origin, root_axes):
     tangent[is_corner] = edge[is_corner]
     step[kids] = tangent
     rot[kids] = rotation_matrices(n_p, normals[kids])
-    # Pointer jumping: M_q = A_q M_j(q), S_q = S_j(q) + M_j(q)^T b_q.
+    # Pointer jumping: M_q = A_q M_j(q), S_q = S_j(q) + M_j(q)^T b_q, every vertex of a
+    # round from the previous round's values (so the new ones are made before any is
+    # written), a block at a time: whole-round temporaries are 300 MB at 1e6 vertices.
     up = np.where(reached, parent, source)
     up[source] = source
-    a_mat, b_vec = rot.copy(), step.copy()
+    a_mat, b_vec = rot, step  # updated in place: the per-vertex steps are not needed after
     a_mat[source] = np.eye(3)
     b_vec[source] = 0.0
     while True:
         moving = np.flatnonzero(up != source)
         if not len(moving):
             break
-        j = up[moving]
-        aj, bq = a_mat[j], b_vec[moving]
-        b_vec[moving] = b_vec[j] + (aj[:, 0, :] * bq[:, 0:1] + aj[:, 1, :] * bq[:, 1:2]
-                                    + aj[:, 2, :] * bq[:, 2:3])
-        a_mat[moving] = _matmul33(a_mat[moving], aj)
-        up[moving] = up[j]
+        new_a, new_b = np.empty((len(moving), 3, 3)), np.empty((len(moving), 3))
+        for at in range(0, len(moving), JUMP_BLOCK):
+            q = moving[at:at + JUMP_BLOCK]
+            j = up[q]
+            aj, bq = a_mat[j], b_vec[q]
+            new_b[at:at + JUMP_BLOCK] = b_vec[j] + (aj[:, 0, :] * bq[:, 0:1]
+                                                   + aj[:, 1, :] * bq[:, 1:2]
+                                                   + aj[:, 2, :] * bq[:, 2:3])
+            new_a[at:at + JUMP_BLOCK] = _matmul33(a_mat[q], aj)
+        b_vec[moving], a_mat[moving] = new_b, new_a
+        del new_a, new_b
+        up[moving] = up[up[moving]]
     u = np.full((n, 2), np.nan)
     u[kids] = b_vec[kids] @ root_axes[:2].T
     return u
@@ -405,14 +415,10 @@ def build_chart(topology: MeshTopology, face: int, bary, axis, reach: float) -> 
     m = len(cand)
     to_local = np.full(len(P), -1, np.int64)
     to_local[cand] = np.arange(m)
-    row, col, data = topology.subgraph(cand)
     source = m
     w0 = np.maximum(np.linalg.norm(P[corners_w] - o, axis=1), np.finfo(np.float64).tiny)
     lc = to_local[corners_w]
-    graph = csr_matrix(
-        (np.concatenate([data, w0, w0]),
-         (np.concatenate([row, np.full(3, source), lc]),
-          np.concatenate([col, lc, np.full(3, source)]))), shape=(m + 1, m + 1))
+    graph = _graph_with_source(*topology.subgraph(cand), m, lc, w0)
     dist, parent = dijkstra(graph, directed=True, indices=source, limit=limit,
                             return_predecessors=True)
     reached = np.isfinite(dist)
@@ -472,6 +478,34 @@ def build_chart(topology: MeshTopology, face: int, bary, axis, reach: float) -> 
     chart._trusted_corners = lp[trusted].astype(np.int32)
     chart._graph, chart._local_count = graph, m
     return chart
+
+
+def _graph_with_source(row: np.ndarray, col: np.ndarray, data: np.ndarray, m: int,
+                       corners: np.ndarray, w0: np.ndarray):
+    """The CSR graph of ``m`` local vertices (edges ``row -> col``, rows sorted, columns
+    sorted within rows) with a source vertex ``m`` joined both ways to ``corners`` (lengths
+    ``w0``): the arrays scipy's COO conversion makes (canonical: columns sorted in each row),
+    written straight in place (the conversion's copies were ~150 MB at 1e6 vertices)."""
+    from scipy.sparse import csr_matrix
+
+    order = np.argsort(corners)
+    corners, w0 = corners[order], w0[order]
+    extra = np.zeros(m + 1, np.int64)
+    extra[corners] = 1  # each corner's row ends with its edge to the source (column m)
+    counts = np.bincount(row, minlength=m + 1) + extra
+    counts[m] = len(corners)
+    indptr = np.zeros(m + 2, np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    at = np.arange(len(row)) + (np.cumsum(extra) - extra)[row]
+    indices = np.empty(int(indptr[-1]), np.int32)
+    values = np.empty(len(indices))
+    indices[at], values[at] = col, data
+    end = indptr[corners + 1] - 1
+    indices[end], values[end] = m, w0
+    indices[indptr[m]:], values[indptr[m]:] = corners, w0
+    if indptr[-1] < np.iinfo(np.int32).max:  # scipy's own index type at this size
+        indptr = indptr.astype(np.int32)
+    return csr_matrix((values, indices, indptr), shape=(m + 1, m + 1))
 
 
 def _chart_double_areas(u: np.ndarray, corners: np.ndarray) -> np.ndarray:
