@@ -117,7 +117,9 @@ def _place(pos, normals, parent, reached, source, corners, origin, root_axes):
     # O's corners lie in O's face: their offsets are exact (no projection, no rescale).
     tangent[is_corner] = edge[is_corner]
     step[kids] = tangent
-    rot[kids] = rotation_matrices(n_p, normals[kids])
+    for at in range(0, len(kids), JUMP_BLOCK):  # its temporaries a block at a time
+        part = kids[at:at + JUMP_BLOCK]
+        rot[part] = rotation_matrices(n_p[at:at + JUMP_BLOCK], normals[part])
     # Pointer jumping: M_q = A_q M_j(q), S_q = S_j(q) + M_j(q)^T b_q, every vertex of a
     # round from the previous round's values (so the new ones are made before any is
     # written), a block at a time: whole-round temporaries are 300 MB at 1e6 vertices.
