@@ -369,3 +369,36 @@ def test_a_page_that_goes_while_a_frame_is_on_its_way_is_let_go_quietly():
     unread = asyncio.run(main())
     assert server.socket is None and closed == [True]
     assert unread == []
+
+
+def test_a_drag_in_progress_when_the_app_stops_is_saved(tmp_path):
+    """The editor stops (Ctrl-C) with the button still down: the drag is kept as the page
+    showed it and saved to the edit file, and the line says how many edits it saved."""
+    import io
+    import signal
+    import threading
+
+    from mi_shadeedit.ui.app import serve
+
+    app = App(se.Session(SPHERE_XML, **ORTHO), size=(SIZE, SIZE), spp=2,
+              edits_path=tmp_path / "e.json", render_path=tmp_path / "r.png")
+    for kind, xy in (("pointer_down", (40.5, 40.5)), ("pointer_move", (55.5, 50.5))):
+        app.handle_event({"type": kind, "x": xy[0], "y": xy[1], "button": 1, "modifiers": ()})
+    app.gestures.flush()  # the move is applied, as the next frame would have done
+    shown = app.gestures.drag.drag
+    assert shown is not None and app.gestures.gesture == "drag"  # the button is down
+    out = io.StringIO()
+    timer = threading.Timer(1.0, lambda: signal.raise_signal(signal.SIGINT))
+    timer.start()
+    try:
+        serve(app, open_browser=False, out=out)
+    finally:
+        timer.cancel()
+    lines = out.getvalue().splitlines()
+    assert lines[-2:] == ["shadeedit: stopped",
+                          f"shadeedit: saved the 1 edit to {tmp_path / 'e.json'} (there were"
+                          " unsaved changes)"], lines
+    saved = se.load_edits(tmp_path / "e.json")
+    assert len(saved) == 1
+    np.testing.assert_allclose(saved.drags[0].target, shown.target)
+    np.testing.assert_allclose(saved.drags[0].source, shown.source)

@@ -83,6 +83,17 @@ class App(EditorCore):
         self._share_cores(False)
         self.server.stop()
 
+    def end_gesture(self) -> None:
+        """Keep a drag in progress as the page showed it, as if the button went up where the
+        pointer was last applied (the editor stops mid-drag: the drag is saved, not lost)."""
+        g = self.gestures
+        if g.drag is not None:
+            try:
+                g.drag.commit()
+            except ShadeEditError:  # one that cannot be made is taken back
+                g.drag.cancel()
+        g.gesture, g.drag, g.pending = None, None, None
+
     @property
     def unsaved(self) -> bool:
         """Edits were made since the last save or load."""
@@ -252,6 +263,7 @@ def serve(app: App, open_browser: bool = True, out=None) -> None:
     except (KeyboardInterrupt, Terminated):  # before the loop's handlers were in place
         print("shadeedit: stopped", file=out, flush=True)
     finally:
+        app.end_gesture()
         app.stop()
         if app.unsaved:
             path = app.edits_path
