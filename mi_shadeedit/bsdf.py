@@ -18,6 +18,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .buffers import dr_float
 from .errors import ShadeEditError
 
 #: Mesh attributes holding, per vertex, the looked-up normal and position (world space).
@@ -213,8 +214,8 @@ def _define_class():
             samples = np.asarray(samples, np.float32).reshape(-1, LATTICE_SAMPLE)
             # Never empty, and never all equal (Dr.Jit would make a constant of it).
             pad = np.arange(1, LATTICE_RECORD + 1, dtype=np.float32)[None]
-            self._records = mi.Float(np.concatenate([records, pad]).ravel())
-            self._samples = mi.Float(np.concatenate([samples, pad[:, :LATTICE_SAMPLE]]).ravel())
+            self._records = dr_float(np.concatenate([records, pad]))
+            self._samples = dr_float(np.concatenate([samples, pad[:, :LATTICE_SAMPLE]]))
 
         def _lattice_lookup(self, si, flag, active):
             """The looked-up world normal and position from the triangle's sample lattice.

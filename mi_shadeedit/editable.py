@@ -16,6 +16,7 @@ import mitsuba as mi
 import numpy as np
 
 from .bsdf import EDITED_ATTRIBUTE, NORMAL_ATTRIBUTE, POSITION_ATTRIBUTE
+from .buffers import dr_float, dr_uint32
 from .edits import Drag, Edits, LookupField
 from .edits.field import changed_rows
 from .edits.lattice import Lattice
@@ -74,9 +75,8 @@ def vertex_normals(world: np.ndarray, faces: np.ndarray) -> np.ndarray:
     n_v = len(world)
     if not len(faces):
         return np.tile(np.float32([0, 0, 1]), (n_v, 1))
-    p = mi.Point3f(*(mi.Float(np.ascontiguousarray(world[:, i], np.float32))
-                     for i in range(3)))
-    c = [dr.gather(mi.Point3f, p, mi.UInt32(faces[:, k].astype(np.uint32))) for k in range(3)]
+    p = mi.Point3f(*(dr_float(world[:, i]) for i in range(3)))
+    c = [dr.gather(mi.Point3f, p, dr_uint32(faces[:, k])) for k in range(3)]
     e = [c[1] - c[0], c[2] - c[1], c[0] - c[2]]  # edge k leaves corner k
     n = dr.cross(e[0], -e[2])
     area2 = dr.norm(n)
@@ -251,8 +251,8 @@ class EditableMesh(EditableShape):
             self.welds_seams = not np.array_equal(welded, own)
             n_new = welded.astype(np.float32)  # unit: Mitsuba's rule, or the welded one
             if not np.array_equal(n_new, n_world.astype(np.float32)):
-                params[self.key_normal] = mi.Float(n_new.ravel())
-                params[f"{prefix}vertex_normals"] = mi.Float(n_new.ravel())
+                params[self.key_normal] = dr_float(n_new)
+                params[f"{prefix}vertex_normals"] = dr_float(n_new)
                 params.update()
                 n_world = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
                 self.rest_normals = _normalize(n_world @ self.to_world[:3, :3])
@@ -367,8 +367,8 @@ class EditableMesh(EditableShape):
             if len(back):
                 p_world[back] = self._own_position[back]
                 n_world[back] = self._own_normal[back]
-            params[self.key_normal] = mi.Float(n_world.ravel())
-            params[self.key_position] = mi.Float(p_world.ravel())
+            params[self.key_normal] = dr_float(n_world)
+            params[self.key_position] = dr_float(p_world)
             changed = rows[moved != self._moved[rows]]
             self._moved[rows] = moved
             if len(changed):
@@ -387,7 +387,7 @@ class EditableMesh(EditableShape):
         in a fixed order (:func:`vertex_normals`), seams welded as at load; None for a
         flat-shaded mesh. Leaves those positions set."""
         prefix = self.key_normal[: -len(NORMAL_ATTRIBUTE)]
-        params[f"{prefix}vertex_positions"] = mi.Float(world.astype(np.float32).ravel())
+        params[f"{prefix}vertex_positions"] = dr_float(world)
         params.update()
         if self._rest_world[1] is None:
             return None
@@ -429,11 +429,11 @@ class EditableMesh(EditableShape):
             lattice = replace(lattice, p=_transform(self.to_object, sp),
                               n=_normalize(sn @ self.to_world[:3, :3]))
         if write_positions:
-            params[f"{prefix}vertex_positions"] = mi.Float(world.astype(np.float32).ravel())
+            params[f"{prefix}vertex_positions"] = dr_float(world)
         if not flat:
-            params[f"{prefix}vertex_normals"] = mi.Float(normals.astype(np.float32).ravel())
-        params[self.key_position] = mi.Float(p_world.ravel())
-        params[self.key_normal] = mi.Float(n_world.ravel())
+            params[f"{prefix}vertex_normals"] = dr_float(normals)
+        params[self.key_position] = dr_float(p_world)
+        params[self.key_normal] = dr_float(n_world)
         self._world_positions = np.asarray(world, np.float64)
         self._face_moved = m[self.faces].any(axis=1)
         self._set_lattice(("pose", id(located), id(world)), lattice, np.zeros(0, np.int64))
@@ -444,9 +444,9 @@ class EditableMesh(EditableShape):
         """Back to the rest pose (the next :meth:`apply` writes the stack's lookup there)."""
         prefix = self.key_normal[: -len(NORMAL_ATTRIBUTE)]
         world, normals = self._rest_world
-        params[f"{prefix}vertex_positions"] = mi.Float(world.astype(np.float32).ravel())
+        params[f"{prefix}vertex_positions"] = dr_float(world)
         if normals is not None:
-            params[f"{prefix}vertex_normals"] = mi.Float(normals.ravel())
+            params[f"{prefix}vertex_normals"] = dr_float(normals)
         self._world_positions = world
         self._written = self._last = self._world = None
         self._moved = np.zeros(len(self.rest), bool)

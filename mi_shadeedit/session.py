@@ -18,6 +18,7 @@ import numpy as np
 
 from . import register
 from .bsdf import bsdf_class
+from .buffers import dr_float
 from .cameras import Cameras
 from .editable import EditableMesh, EditableShape, EditableSphere
 from .edits import Drag, EditFile, Edits
@@ -297,7 +298,7 @@ class Session:
                 group[0].shape.bsdf().set_lattices(np.concatenate(records),
                                                    np.concatenate(samples))
             for m in group:
-                self.params[m.key_edited] = mi.Float(m.face_flags())
+                self.params[m.key_edited] = dr_float(m.face_flags())
 
     def _push(self, shape: str, drag: Drag) -> None:
         for s in self.shapes.values():

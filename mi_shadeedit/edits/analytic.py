@@ -18,6 +18,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from ..buffers import dr_float
 from .weights import KERNELS, weight_dr
 
 #: The warp of a record, by its id: a drag's translation, or an operator's tangent map.
@@ -84,7 +85,7 @@ def pack(edits, surface=None) -> mi.Float:
             offset, _, n = _OFFSETS[name]
             out[i, offset:offset + n] = value
     # A tail of distinct values: a single all-zero record is not a uniform buffer either.
-    return mi.Float(np.concatenate([out.ravel(), np.arange(1, 3, dtype=np.float32)]))
+    return dr_float(np.concatenate([out.ravel(), np.arange(1, 3, dtype=np.float32)]))
 
 
 def gather(buf: mi.Float, k: mi.UInt32, name: str):

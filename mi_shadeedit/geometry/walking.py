@@ -13,27 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..buffers import aligned
 from .chart import INSIDE_EPS, MAX_STEPS, MeshChart, walk_numpy
 
 _AVAILABLE: bool | None = None
 
-#: Bytes that Dr.Jit's widest CPU loads span (16 doubles): arrays aligned to it load alike.
-ALIGN = 128
-
-
-def aligned(values: np.ndarray) -> np.ndarray:
-    """A copy of ``values`` (contiguous) whose data starts at a multiple of :data:`ALIGN`.
-
-    Dr.Jit reads numpy arrays in place and writes each input's alignment into the kernel
-    (``align 1`` or ``align 128``), so the same walk compiled anew whenever numpy happened to
-    place an input differently (a new kernel in most calls, 60 ms each).
-    """
-    values = np.ascontiguousarray(values)
-    buffer = np.empty(values.nbytes + ALIGN, np.uint8)
-    start = (-buffer.ctypes.data) % ALIGN
-    out = buffer[start:start + values.nbytes].view(values.dtype).reshape(values.shape)
-    out[...] = values
-    return out
+# Dr.Jit reads numpy arrays in place and writes each input's alignment into the kernel: the
+# same walk compiled anew whenever numpy placed an input differently (60 ms each).
 
 
 def available() -> bool:
