@@ -8,6 +8,7 @@ The Session is a thin coordinator. Loading is :mod:`.loading`, per-shape edit da
 from __future__ import annotations
 
 import difflib
+import gc
 import os
 import re
 from dataclasses import dataclass
@@ -155,6 +156,13 @@ class Session:
             string(shape, "shape", "a shape id (a string)")
         register(variant)
         limit_blas()
+        # Scenes no longer referenced but not yet collected keep their shapes in Dr.Jit's
+        # registry: a kernel then called one of a shape's methods once over one instance and
+        # once over several, and Dr.Jit 1.5 emitted that function twice under one name
+        # (GlobalKey(hash, Callable) and (hash, IndirectCallable) in drjit-core's eval.cpp):
+        # LLVM refused the module, "invalid redefinition of function", and the process
+        # aborted (the test suite, in some orders). Collected here, they are gone.
+        gc.collect()
         path = _scene_file(scene_path)
         self.scene_path = path
         try:
