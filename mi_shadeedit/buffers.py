@@ -2,11 +2,12 @@
 
 Dr.Jit's CPU backend maps a numpy array's memory in place (no copy) and writes the pointer's
 alignment into the kernels that read it (``align 4`` ... ``align 128``). So an array that numpy
-happened to place differently makes another kernel (a compilation, ~60 ms), and in one kernel
-the same callable reading such buffers was emitted twice under one name: LLVM refused the
-module ("invalid redefinition of function") and Dr.Jit aborted the process (an inverse solve
-after a change elsewhere had moved numpy's allocations). A buffer read in place must also
-never change under Dr.Jit when numpy code later writes into the array it came from.
+happened to place differently makes another kernel (a compilation, ~60 ms), and numpy code that
+later writes into the array it came from would change what Dr.Jit reads. Copies here start at
+a multiple of :data:`ALIGN` and belong to Dr.Jit alone.
+
+(A process abort the test suite once met, "invalid redefinition of function", was not
+alignment: see the note in :class:`~mi_shadeedit.session.Session`'s constructor.)
 """
 
 from __future__ import annotations

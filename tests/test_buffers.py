@@ -1,8 +1,7 @@
 """numpy arrays handed to Dr.Jit (mi_shadeedit.buffers): private copies, aligned alike.
 
 Dr.Jit's CPU backend maps numpy memory in place and writes the pointer's alignment into the
-kernels: buffers placed differently made other kernels, and once two copies of one callable
-under one name, which LLVM refused (the process aborted in an inverse solve).
+kernels: buffers placed differently made other kernels, and later numpy writes reached them.
 """
 
 import drjit as dr
