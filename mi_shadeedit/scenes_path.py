@@ -7,6 +7,7 @@ typed: a file of that name in the working directory wins, else the bundled one i
 
 from __future__ import annotations
 
+import difflib
 import os
 from importlib import resources
 from pathlib import Path
@@ -47,6 +48,13 @@ def _bundled_candidate(name: str) -> Path | None:
     return None
 
 
+def _did_you_mean(name: str | os.PathLike, scenes: list[str]) -> str:
+    """``"did you mean sphere? "`` where ``name`` is a near miss of a bundled scene, else ``""``."""
+    stem = Path(os.fspath(name)).name.removesuffix(".xml")
+    close = difflib.get_close_matches(stem, scenes, n=1, cutoff=0.75)
+    return f"did you mean {close[0]}? " if close else ""
+
+
 def bundled_scene(name: str | os.PathLike) -> Path:
     """Path of a bundled scene (or edit file) given by name.
 
@@ -64,8 +72,8 @@ def bundled_scene(name: str | os.PathLike) -> Path:
     if found is None:
         scenes = [n.removesuffix(".xml") for n in bundled_names() if n.endswith(".xml")]
         listed = ", ".join(scenes) or "none: reinstall mi_shadeedit"
-        raise ShadeEditError(f"scene file not found: {one_line(os.fspath(name))} (bundled"
-                             f" scenes: {listed})")
+        raise ShadeEditError(f"scene file not found: {one_line(os.fspath(name))}"
+                             f" ({_did_you_mean(name, scenes)}bundled scenes: {listed})")
     return found
 
 
@@ -90,6 +98,7 @@ def resolve_input(path: str | os.PathLike, what: str = "scene file") -> Path:
         if what == "scene file" and p.suffix in ("", ".xml") and len(p.parts) == 1:
             # A bare name may have meant a bundled scene: say which there are.
             scenes = [n.removesuffix(".xml") for n in bundled_names() if n.endswith(".xml")]
-            hint = f" (bundled scenes: {', '.join(scenes)})" if scenes else ""
+            hint = (f" ({_did_you_mean(p, scenes)}bundled scenes: {', '.join(scenes)})"
+                    if scenes else "")
         raise ShadeEditError(f"{what} not found: {one_line(str(p))}{hint}")
     return found

@@ -170,7 +170,8 @@ class Session:
         except ShadeEditError:
             raise
         except Exception as e:  # Mitsuba reports every load problem as RuntimeError
-            raise ShadeEditError(f"cannot load scene {path}: {_load_message(e, path)}") from None
+            raise ShadeEditError(f"cannot load scene {path}:"
+                                 f" {_load_message(e, path, scene_params)}") from None
         self.scene = loaded.scene
         self.shapes: dict[str, EditableShape] = {}
         self.unsupported: dict[str, str] = {}  # shadeedit shapes that cannot take edits
@@ -657,11 +658,15 @@ class Session:
         return image[..., :3].astype(np.float32)  # an RGBA sensor without a background
 
 
-def _load_message(e: Exception, path: Path) -> str:
+def _load_message(e: Exception, path: Path, params: dict | None = None) -> str:
     """Mitsuba's load error in a user's words: the file named once, -D typos said plainly."""
     message = mitsuba_message(e)
     message = re.sub(r"Error while loading \S+ \((line \d+, col \d+)\):", r"\1:", message)
     message = message.replace(str(path.resolve()), path.name)
+    # A value given with -D that Mitsuba cannot read: name the -D, not only the scene's line.
+    for k, v in (params or {}).items():
+        if "parse" in message and f'"{v}"' in message:
+            return f"-D {k}={v} is not a valid value: {message}"
     unused = re.findall(r"\$(\w+)=(\S*)", message) if "unused parameters" in message else []
     if unused:
         names = ", ".join(f"-D {k}={v}" for k, v in unused)
