@@ -38,7 +38,9 @@ def test_it_prints_its_address_serves_the_page_and_stops_on_a_signal(tmp_path, s
     assert proc.returncode == 0, err
     assert "shadeedit: stopped" in out, out
     # Stopping is no error; the one line on stderr is the refused request without a token.
-    assert [line.split()[0] for line in err.splitlines()] == ["403"], err
+    (refused,) = err.splitlines()
+    assert refused.startswith("shadeedit: refused GET / from 127.0.0.1: it lacks the editor's"
+                              " token; open the address printed above"), err
     assert not (tmp_path / "sphere.edits.json").exists()  # nothing edited: nothing saved
 
 

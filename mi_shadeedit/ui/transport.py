@@ -192,11 +192,18 @@ class Server:
 
 def _log_problems(handler) -> None:
     """tornado's request log, for failed requests only (not every page load)."""
-    if handler.get_status() >= 400 and handler.request.path != "/favicon.ico":
+    status, request = handler.get_status(), handler.request
+    if status >= 400 and request.path != "/favicon.ico":
         import logging
 
-        logging.getLogger("tornado.access").warning(
-            "%d %s", handler.get_status(), handler._request_summary())  # noqa: SLF001
+        if status == 403 and not request.path.startswith("/shadeedit/"):
+            # Someone opened the bare address (a bookmark, a typed URL): say what to do.
+            message = (f"shadeedit: refused {request.method} {request.path} from"
+                       f" {request.remote_ip}: it lacks the editor's token; open the address"
+                       " printed above")
+        else:
+            message = f"{status} {handler._request_summary()}"  # noqa: SLF001
+        logging.getLogger("tornado.access").warning("%s", message)
 
 
 @functools.cache
