@@ -401,3 +401,30 @@ def test_the_blur_is_scipys_gaussian_with_zero_padding_and_self_adjoint(shape, s
     np.testing.assert_allclose(inv.blur(a, sigma), want, rtol=0, atol=1e-12)
     assert abs(np.sum(inv.blur(a, sigma) * b) - np.sum(a * inv.blur(b, sigma))) < 1e-9
     assert inv.blur(a, 0) is a
+
+
+@pytest.mark.parametrize("edit", ["drag", "scale", "rotate"])
+@pytest.mark.parametrize("kind", ["mesh", "lattices", "analytic"])
+def test_a_kinds_neutral_edit_leaves_the_render_as_it_was(kind, edit, tmp_path):
+    """Where an added edit's descent ended worse than the edits below it, the solver begins
+    it again from the kind's neutral edit (``Unknown.neutral``): it must change nothing."""
+    from mi_shadeedit.inverse.unknowns import SOLVABLE
+
+    scene = {"mesh": SPHERE_XML, "lattices": _lumpy_scene(tmp_path),
+             "analytic": _ball_scene(tmp_path)}[kind]
+    s = se.Session(scene, width=R, height=R)
+    a, b, _ = _hidden_drags(s, 1)[0]
+    s.drag(a, b)  # an edit below it, so that the neutral one acts on a looked-up place
+    before = s.render(spp=4)
+    start = s.editable().snap(_edit(edit, a, b, s.editable().surface))
+    neutral = SOLVABLE[edit].neutral(start)
+    assert neutral.type == edit
+    s.edit(neutral)
+    # On a coarse mesh an edit's reach gets finer lattices, whose samples shade to within
+    # 1e-3 of the vertices' interpolation; elsewhere the render is the same, bit for bit.
+    np.testing.assert_allclose(s.render(spp=4), before, rtol=0,
+                               atol=1e-3 if kind == "lattices" else 0)
+    # ... and the edit it was made from does change it (the comparison can fail).
+    s.undo()
+    s.edit(start)
+    assert np.abs(s.render(spp=4) - before).max() > 0.01

@@ -8,12 +8,12 @@ the count (``edits=n``) and the kinds it may use (drag, scale, rotate). PSNRs ar
 pixels the object covers fully, result and target rendered at the same 16 spp and seed.
 Held-out cameras are two the solve never saw.
 
-Measured on this machine's 2 shared cores (AMD EPYC, 2026-12-18; pytest -s prints them),
-the issue's thresholds (>= 40 dB in view, >= 35 dB held out, each >= 10 dB better than the
-unedited object), worst in view / worst held out: ball 1, 2, 3 edits 61.6 / 64.0, 58.9 /
-59.7, 50.3 / 47.1 dB in 2.7, 5.8, 9.5 s; lumpy 61.8 / 56.0, 61.7 / 62.3, 42.7 / 36.9 dB in
-8.9, 22, 79 s; the figure 53.4 / 47.4, 51.3 / 35.8 dB in 15, 79 s. Below them: see SHORT.
-The whole file takes about 6 minutes.
+Measured on this machine's 2 shared cores (AMD EPYC, 2026-12-18 afternoon, a quiet host;
+pytest -s prints them), against the issue's thresholds (>= 40 dB in view, >= 35 dB held
+out, each >= 10 dB better than the unedited object), worst in view / worst held out: ball 1,
+2, 3 edits 61.6 / 64.0, 58.9 / 59.6, 50.3 / 47.1 dB in 0.5, 1.6, 3.4 s; lumpy 61.9 / 56.0,
+61.7 / 62.3, 42.8 / 36.9 dB in 3.5, 13, 29 s; the figure 53.4 / 47.4, 51.8 / 39.2 dB in 7,
+31 s. Below them: see SHORT. The whole file took 3 minutes (6 on a busy host).
 """
 
 import math
@@ -111,22 +111,17 @@ def folder(tmp_path_factory):
 #: Cases below the issue's thresholds today, measured (2026-12-18, 24 iterations per edit
 #: and 4 Levenberg-Marquardt steps; BENCHMARKS.md). They run and print what they reach, not
 #: strict. The figure's three-edit stack settles on two drags and a scale (the hidden one is
-#: a drag, a scale and a rotate): more Levenberg-Marquardt steps (12), a third start, or a
-#: polish after every added edit do not leave that minimum (41.4-42.0 dB in view from the
-#: first camera).
-SHORT = {("figure", 3): "38.1 dB in view from its third camera, 33.8 held out"}
+#: a drag, a scale and a rotate), in a local minimum: at the solve's 2 spp its loss is 1.3x
+#: the hidden stack's, at 8 spp 3.5x. Where it lands depends on the seed (seeds 0, 1, 2:
+#: 41.2, 30.4, 33.2 dB in view from the first camera). More Levenberg-Marquardt steps (12),
+#: more starts (4), more iterations (48), 8 spp, the hidden kinds in order, or re-solving
+#: each edit with the others fixed (backfitting) do not reach the thresholds (27-42 dB).
+SHORT = {("figure", 3): "37.7 dB in view from its third camera, 33.5 held out"}
 CASES = [pytest.param(kind, n, id=f"{kind}-{n}", marks=[pytest.mark.xfail(
              strict=False, reason=f"below the issue's thresholds: {SHORT[kind, n]}")]
              if (kind, n) in SHORT else [])
          for kind, n in [("ball", 1), ("ball", 2), ("ball", 3), ("lumpy", 1), ("lumpy", 2),
                          ("lumpy", 3), ("figure", 1), ("figure", 2), ("figure", 3)]]
-
-
-#: Held-out PSNR asserted where the issue's 35 dB is met with too small a margin to hold on
-#: another machine: the figure's two-edit stack reaches 35.8 dB from above (its drag reshades
-#: the top of the body, which the solve's cameras in front see at a grazing angle; one drag:
-#: 47.4 dB).
-HELD_OUT = {"figure": 33.0}
 
 
 @pytest.mark.parametrize("kind, count", CASES)
@@ -155,7 +150,7 @@ def test_a_hidden_stack_is_recovered_in_view_and_from_cameras_not_used(kind, cou
     for v in views:
         assert after[v] >= 40, (v, after, res.edits)
     for v in HELD:
-        assert after[v] >= HELD_OUT.get(kind, 35), (v, after, res.edits)
+        assert after[v] >= 35, (v, after, res.edits)
     for v in cams:
         assert after[v] >= before[v] + 10, (v, before, after)
 

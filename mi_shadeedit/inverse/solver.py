@@ -447,6 +447,8 @@ class _Solve:
                 kept = self._add(k, kinds, start[k] if start else None, images)
                 images = r.render_all(p)
                 new = r.losses(images, 0.0)
+                if new > loss:
+                    images, new = self._from_neutral(k, kept, images, new)
                 self.result.tried.append({"kind": p.unknowns[-1].kind, "before": loss,
                                           "after": new, "kept": True})
                 if count is None and not new <= (1 - MIN_GAIN) * loss:
@@ -456,10 +458,13 @@ class _Solve:
                     break
                 loss = new
             if p.count > 1:
-                # All the edits together once more, at the finer blurs.
+                # All the edits together once more, at the finer blurs (kept if better).
+                added = (r.losses(images, 0.0), images, p.theta.copy(), list(p.unknowns))
                 for stage in range(max(1, len(self.stages) - 2), len(self.stages)):
                     self._stage(p.count, stage)
                 images = r.render_all(p)
+                if r.losses(images, 0.0) > added[0]:
+                    _, images, p.theta, p.unknowns = added
             if self.polish and all(v.kind == "image" for v in r.views):
                 images = self._polish()
             self.result.edits = [self.editable.snap(e) for e in p.edits()]
@@ -518,6 +523,32 @@ class _Solve:
         for stage in range(1, len(self.stages)):
             self._stage(k, stage)
         return kept
+
+    def _from_neutral(self, k: int, kept, images, loss):
+        """The ``k``-th edit's descent ended worse than the edits below it without it: begin
+        it again with no effect, where it ended, and descend through the finer stages from
+        the edits below it. The best of where the first descent ended, where the second
+        did, and the edit with no effect stays (so an added edit never makes the match
+        worse); (images, loss) of it."""
+        p, r = self.problem, self.renderer
+        ended = (p.theta.copy(), list(p.unknowns))
+        neutral = SOLVABLE[ended[1][-1].kind].neutral(p.edits()[-1])
+        if neutral is None:
+            return images, loss
+        p.theta, p.unknowns = kept[0].copy(), list(kept[1])
+        p.add(self.editable.snap(neutral))
+        still = (p.theta.copy(), list(p.unknowns))
+        self._valid = still
+        for stage in range(1, len(self.stages)):
+            self._stage(k, stage)
+        options = [(loss, images, ended)]
+        again = r.render_all(p)
+        options.append((r.losses(again, 0.0), again, (p.theta.copy(), list(p.unknowns))))
+        p.theta, p.unknowns = still[0].copy(), list(still[1])
+        again = r.render_all(p)
+        options.append((r.losses(again, 0.0), again, still))
+        new, images, (p.theta, p.unknowns) = min(options, key=lambda o: o[0])
+        return images, new
 
     def _global_step(self, residual: Residual, kinds) -> list[Edit]:
         """The ``starts`` best proposals by one render each at the coarsest blur; the best

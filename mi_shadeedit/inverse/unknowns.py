@@ -71,8 +71,8 @@ class Unknown:
     """One edit being solved: charts at its points and the parameters that move them.
 
     Subclasses set ``kind`` and ``names`` and define :meth:`_charts`, :meth:`_theta`,
-    :meth:`make` and :meth:`guesses`; :meth:`rates` and :meth:`steps` give, per parameter,
-    Adam's step size and the finite-difference step.
+    :meth:`make` and :meth:`guesses` (and may define :meth:`neutral`); :meth:`rates` and
+    :meth:`steps` give, per parameter, Adam's step size and the finite-difference step.
     """
 
     kind: ClassVar[str]
@@ -130,6 +130,12 @@ class Unknown:
         """Edits this kind would begin with, from the residual (each costs one render)."""
         raise NotImplementedError
 
+    @classmethod
+    def neutral(cls, edit: Edit) -> Edit | None:
+        """``edit`` with no effect, where it is, for a descent that begins from the edits
+        below it (optional: None, the default, when the kind has none)."""
+        return None
+
 
 @solvable
 class DragUnknown(Unknown):
@@ -153,6 +159,10 @@ class DragUnknown(Unknown):
     def reach(self, edit):
         move = float(np.linalg.norm(edit.move))
         return np.asarray(edit.target), float(edit.radius), 2 * move
+
+    @classmethod
+    def neutral(cls, edit):
+        return Drag(edit.target, edit.target, edit.kernel, edit.radius, edit.distance)
 
     @classmethod
     def guesses(cls, residual, kernel):
@@ -209,6 +219,12 @@ class _OperatorUnknown(Unknown):
 
     def reach(self, edit):
         return np.asarray(edit.center), float(edit.radius), float(edit.max_step())
+
+    @classmethod
+    def neutral(cls, edit):
+        # Parameter 0 is the identity: log s = 0 (s = 1), angle 0.
+        return cls.edit_type(edit.center, cls.to_value(0.0), edit.radius, edit.kernel,
+                             edit.distance)
 
     @classmethod
     def guesses(cls, residual, kernel):
