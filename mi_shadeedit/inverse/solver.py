@@ -21,6 +21,10 @@ The schedule, per edit added (each choice measured in ``BENCHMARKS.md``):
    highlight that must travel gives no gradient where it is not; blurred, it does), with
    Adam, steps decaying within each stage, one render seed per stage, charts re-centred at
    each stage. All the solved edits move together.
+   Where that ends worse than the edits below it without the new one, the new one begins
+   again as its kind's neutral edit (:meth:`.unknowns.Unknown.neutral`) and descends the
+   finer stages; the best of the two (or the neutral edit itself) stays, so an added edit
+   never makes the match worse.
 4. **How many.** With ``edits=None`` edits are added while each removes at least
    :data:`MIN_GAIN` of the loss (up to :data:`MAX_AUTO`); an edit that does not is dropped.
 5. **Polish.** With more than one edit, all of them descend once more through the two
