@@ -322,6 +322,9 @@ class EditableMesh(EditableShape):
                 self.rest_normals = sphere.normal(SurfacePoints(self.rest))
             return sphere
         surface = MeshSurface(self.rest, self.faces, self.rest_normals, name=self.id)
+        # The surface's checked copies hold the same values: keep those, not two of each
+        # (72 bytes a vertex and a face more: 70 MB at 1e6 vertices).
+        self.rest, self.faces = surface.positions, surface.faces
         self.rest_normals = surface.normals
         return surface
 

@@ -182,15 +182,21 @@ def test_stacks_kept_as_rows_come_back_bit_for_bit():
         drags.append(se.Drag(a, b, radius=float(rng.uniform(0.15, 0.4))))
     history = [drags[:k] for k in range(1, 8)] + [drags[:k] for k in (6, 5, 4, 3, 5, 7, 2)]
     history += [[*drags[:3], drags[6]], drags[:4]]  # a branch, then back
-    stored_as_rows = 0
+    stored_as_rows = lattice_parts = 0
     for stack in history:
         for exact in (False, True):
             a, b = rows.state(stack, exact=exact), whole.state(stack, exact=exact)
             assert np.array_equal(a.p, b.p) and np.array_equal(a.n, b.n), len(stack)
+            # ... and their lattices, kept as the part on the faces where they differ.
+            if exact:
+                for name in ("faces", "res", "offset", "p", "n", "checked"):
+                    assert np.array_equal(getattr(a.lattice, name),
+                                          getattr(b.lattice, name)), (len(stack), name)
         kept = [e for k, e in rows._cache.items() if k != ()]
         assert len([e for e in kept if isinstance(e, State)]) <= rows.WHOLE_STATES + 1
         stored_as_rows += len(kept) - len([e for e in kept if isinstance(e, State)])
-    assert stored_as_rows > 0
+        lattice_parts += sum(getattr(e, "lattice_faces", None) is not None for e in kept)
+    assert stored_as_rows > 0 and lattice_parts > 0
 
 
 def _sphere_with_drags(count: int, seed: int):

@@ -90,7 +90,12 @@ class State:
 @dataclass(eq=False)
 class _Delta:
     """A kept state stored as another kept one (``anchor``) with some rows replaced: a state
-    is 48 bytes a vertex, the rows where two neighbouring stacks differ are few."""
+    is 48 bytes a vertex, the rows where two neighbouring stacks differ are few.
+
+    Its lattices likewise: with ``lattice_faces`` set, ``lattice`` holds only this state's
+    lattices on those faces (the faces where it and its anchor differ); on the others they
+    are the anchor's. None: ``lattice`` is this state's own, whole.
+    """
 
     key: tuple
     anchor: tuple
@@ -101,6 +106,18 @@ class _Delta:
     base_key: tuple | None
     reached: np.ndarray | None
     faces: np.ndarray | None
+    lattice_faces: np.ndarray | None = None
+
+    def whole_lattice(self, anchor: Lattice | None) -> Lattice | None:
+        """This state's lattices, given its anchor's (bit for bit what they were)."""
+        if self.lattice_faces is None:
+            return self.lattice
+        part = self.lattice
+        merged = Lattice.merge(anchor, Lattice(part.faces, part.res, part.offset, part.p,
+                                               part.n, part.faces[:0]),
+                               drop=self.lattice_faces)
+        return Lattice(merged.faces, merged.res, merged.offset, merged.p, merged.n,
+                       part.checked)
 
 
 class LookupField:
@@ -384,10 +401,11 @@ class LookupField:
                 chain.append(anchor)
                 anchor = self._cache[anchor.anchor]
             p, n = anchor.p.copy(), anchor.n.copy()
+            lattice = anchor.lattice
             for delta in reversed(chain):  # from the whole one down to this one
                 p[delta.rows], n[delta.rows] = delta.p, delta.n
-            entry = State(key, p, n, entry.lattice, entry.base_key, entry.reached,
-                          entry.faces)
+                lattice = delta.whole_lattice(lattice)
+            entry = State(key, p, n, lattice, entry.base_key, entry.reached, entry.faces)
             self._cache[key] = entry
         return entry
 
@@ -395,17 +413,24 @@ class LookupField:
         """``state`` as the rows where it differs from a whole kept state next to it: its
         base (it differs in the rows its newest edit reached) or a state made from it (in
         those that one reached). None: no such state is kept whole."""
-        def delta(anchor, rows):
-            return _Delta(state.key, anchor, rows, state.p[rows], state.n[rows],
-                          state.lattice, state.base_key, state.reached, state.faces)
+        def delta(anchor, rows, faces):
+            # The lattices too, as the part on the faces where the two differ, where both
+            # have theirs (those of a drag in progress are not made).
+            mine, theirs = state.lattice, self._cache[anchor].lattice
+            if mine is None or theirs is None or faces is None:
+                return _Delta(state.key, anchor, rows, state.p[rows], state.n[rows], mine,
+                              state.base_key, state.reached, state.faces)
+            part = mine._subset(is_member(mine.faces, faces), mine.checked)
+            return _Delta(state.key, anchor, rows, state.p[rows], state.n[rows], part,
+                          state.base_key, state.reached, state.faces, faces)
 
         if state.reached is not None and (state.base_key in whole or state.base_key == ()):
-            return delta(state.base_key, state.reached)
+            return delta(state.base_key, state.reached, state.faces)
         for key in whole:
             child = self._cache.get(key)
             if isinstance(child, State) and child.base_key == state.key \
                     and child.reached is not None:
-                return delta(key, child.reached)
+                return delta(key, child.reached, child.faces)
         return None
 
     def _touch(self, key: tuple) -> None:

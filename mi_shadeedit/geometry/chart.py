@@ -453,11 +453,20 @@ def build_chart(topology: MeshTopology, face: int, bary, axis, reach: float) -> 
     other = np.searchsorted(patch, np.where(half >= 0, half // 3, -1))
     other = np.minimum(other, len(patch) - 1)
     link = (half >= 0) & (patch[other] == half // 3)
-    mine = np.repeat(np.arange(len(patch)), 3)
-    link &= good[mine] & good[other]
-    adj = csr_matrix((np.ones(int(link.sum())), (mine[link], other[link])),
+    link &= np.repeat(good, 3) & good[other]
+    del half
+    # Face i's links are its three half-edges' rows, in order: the CSR arrays directly (a
+    # COO matrix's row and column arrays and its conversion were ~65 MB more a million
+    # faces, at the session's peak).
+    index_type = np.int32 if 3 * len(patch) < 2**31 else np.int64  # scipy's, no upcast
+    indptr = np.zeros(len(patch) + 1, index_type)
+    np.cumsum(link.reshape(-1, 3).sum(axis=1), out=indptr[1:])
+    indices = other[link].astype(index_type)
+    del other, link
+    adj = csr_matrix((np.ones(len(indices), np.int8), indices, indptr),
                      shape=(len(patch), len(patch)))
     _, label = connected_components(adj, directed=False)
+    del adj, indices, indptr
     trusted = label == label[at]
     faces = patch[trusted]
     # Open border: placed vertices of live faces not in the patch (where it was cut off).

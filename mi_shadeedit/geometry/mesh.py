@@ -523,7 +523,11 @@ class MeshSurface(Surface):
                 corner[self.faces[subset, k]] = k
         bary = np.zeros((n_v, 3))
         bary[np.arange(n_v), corner] = 1.0
-        return SurfacePoints(self.positions.copy(), face, bary)
+        # The positions themselves, not a copy (24 MB at 1e6 vertices), read-only: a write
+        # through the points would move the mesh under its closest-point tree.
+        p = self.positions.view()
+        p.flags.writeable = False
+        return SurfacePoints(p, face, bary)
 
     def interpolate(self, values, points: SurfacePoints) -> np.ndarray:
         """Per-vertex ``values`` ``(V,)`` or ``(V, k)`` at surface points, barycentrically."""
