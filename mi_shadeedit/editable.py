@@ -277,7 +277,10 @@ class EditableMesh(EditableShape):
         #: Whether the lattice changed since the Session last built the material's tables.
         self.lattice_changed = False
         self._world_positions = world
-        self._rest_world = (world, None if n_world is None else n_world.astype(np.float32))
+        n_rest = None if n_world is None else n_world.astype(np.float32)
+        if n_rest is not None and np.array_equal(n_rest, self.loaded_normals):
+            n_rest = self.loaded_normals  # one copy of equal arrays (12 MB at 1e6 vertices)
+        self._rest_world = (world, n_rest)
         self._face_moved = np.zeros(len(self.faces), bool)
         self._vertex_faces = None
         #: Whether another pose than the rest is on show (:meth:`show_pose`).
@@ -332,8 +335,12 @@ class EditableMesh(EditableShape):
     def field(self) -> LookupField:
         if self._field is None:
             surface = self.surface
-            rest = (surface.vertex_points() if hasattr(surface, "vertex_points")
-                    else SurfacePoints(self.rest.copy()))
+            if hasattr(surface, "vertex_points"):
+                rest = surface.vertex_points()
+            else:  # a sphere: the vertices themselves, read-only (not a copy: 24 MB at 1e6)
+                p = self.rest.view()
+                p.flags.writeable = False
+                rest = SurfacePoints(p)
             self._field = LookupField(surface, rest, self.rest_normals, self.faces)
         return self._field
 
