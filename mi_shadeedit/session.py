@@ -25,7 +25,7 @@ from .editable import EditableMesh, EditableShape, EditableSphere
 from .edits import Drag, EditFile, Edits
 from .edits.evaluate import MODES
 from .edits.keys import Keys
-from .errors import ShadeEditError
+from .errors import ShadeEditError, checked_calls
 from .keyframes import KeyTable
 from .loading import load_dict, load_scene
 from .picking import cast, nearest_on_screen
@@ -109,6 +109,7 @@ class DragInProgress:
         self.session.apply(self.shape)
 
 
+@checked_calls
 class Session:
     """An editable scene: edit stacks, rendering and pixel picking.
 
@@ -170,7 +171,7 @@ class Session:
         except ShadeEditError:
             raise
         except Exception as e:  # Mitsuba reports every load problem as RuntimeError
-            raise ShadeEditError(f"cannot load scene {path}:"
+            raise ShadeEditError(f"cannot load scene {_shown(path)}:"
                                  f" {_load_message(e, path, scene_params)}") from None
         self.scene = loaded.scene
         self.shapes: dict[str, EditableShape] = {}
@@ -678,6 +679,19 @@ def _load_message(e: Exception, path: Path, params: dict | None = None) -> str:
         return (f"the scene has no <default> parameter for {names} ({hint}its parameters:"
                 f" {', '.join(known)})")
     return message
+
+
+def _shown(path: Path) -> str:
+    """A scene's path as a message shows it: a bundled scene by its name, not the folder it
+    was installed in."""
+    from .scenes_path import scenes_folder
+
+    try:
+        if path.resolve().parent == scenes_folder().resolve():
+            return f"{path.name} (bundled)"
+    except OSError:
+        pass
+    return str(path)
 
 
 def _defaults_of(path: Path) -> list[str]:

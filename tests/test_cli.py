@@ -203,6 +203,31 @@ def test_api_errors_are_one_line():
         se.Session(SPHERE_XML, width=8, height=8).drag((0, 0, 0.2), (0, 0, 1))
 
 
+def test_an_unknown_keyword_or_a_missing_argument_is_a_shadeediterror_naming_it(tmp_path):
+    from mi_shadeedit import inverse as inv
+    from mi_shadeedit.edits import Rotate, Scale
+
+    s = se.Session(SPHERE_XML, width=8, height=8)
+    calls = {
+        "Session.render": lambda: s.render(bogus=1),
+        "Session.camera": lambda: s.camera(bogus=1),
+        "Session.save_edits": lambda: s.save_edits(tmp_path / "e.json", bogus=1),
+        "Session.undo": lambda: s.undo(bogus=1),
+        "Session.edit": lambda: s.edit(se.Drag((0, 0, 1), (0, 0.1, 1)), bogus=1),
+        "Drag": lambda: se.Drag((0, 0, 1), (0, 0.1, 1), bogus=1),
+        "Scale": lambda: Scale((0, 0, 1), 1.2, 0.5, bogus=1),
+        "Rotate": lambda: Rotate((0, 0, 1), 30.0, 0.5, bogus=1),
+        "Edits": lambda: se.Edits(bogus=1),
+        "Target": lambda: inv.Target(np.zeros((8, 8, 3)), bogus=1),
+    }
+    for what, call in calls.items():
+        with pytest.raises(se.ShadeEditError, match=f"^{what}: .*'bogus'$"):
+            call()
+    with pytest.raises(se.ShadeEditError, match="^Session.pick: missing a required argument: 'x'"):
+        s.pick()
+    assert len(s.edits) == 0 and not (tmp_path / "e.json").exists()
+
+
 def test_console_script_exit_code(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mi_shadeedit.cli", "render", "nowhere.xml",
                         "-o", str(tmp_path / "x.png")], capture_output=True, text=True)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ShadeEditError
+from ..errors import ShadeEditError, checked_calls
 from ..values import choice, number, point3
 from .base import DISTANCES, MAX_RADIUS, Edit, register
 from .weights import KERNELS
@@ -33,6 +33,7 @@ DEFAULT_RADIUS_FACTOR = 3.0
 
 
 @register
+@checked_calls
 @dataclass(frozen=True)
 class Drag(Edit):
     """One drag edit: the surface at ``target`` (B) shows what ``source`` (A) showed.

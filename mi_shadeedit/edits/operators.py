@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ShadeEditError
+from ..errors import ShadeEditError, checked_calls
 from ..geometry import Surface
 from ..values import choice, number, point3
 from .base import DISTANCES, MAX_RADIUS, Edit, register
@@ -207,6 +207,7 @@ class Operator(Edit):
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
+@checked_calls
 @dataclass(frozen=True)
 class Scale(Operator):
     r"""Grow (``factor`` s > 1) or shrink (s < 1) the shading about the centre C.
@@ -252,6 +253,7 @@ class Scale(Operator):
         return (1.0 / self.factor, 0.0, 0.0, 0.0)
 
 
+@checked_calls
 @dataclass(frozen=True)
 class Rotate(Operator):
     r"""Rotate the shading about the surface normal n at C by ``angle`` θ (degrees).
@@ -304,6 +306,7 @@ class Rotate(Operator):
         return (math.cos(theta), -math.sin(theta), 0.0, 0.0)
 
 
+@checked_calls
 @dataclass(frozen=True)
 class Split(Operator):
     r"""Split the shading at C into two copies, ``separation`` δ apart along ``direction``.
@@ -362,6 +365,7 @@ class Split(Operator):
         return (1.0, 0.0, 0.5 * self.separation, 0.0)
 
 
+@checked_calls
 @dataclass(frozen=True)
 class Square(Operator):
     r"""Squash the shading about C toward a square with axes e1, e2 (from ``direction``).

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ShadeEditError
+from ..errors import ShadeEditError, checked_calls
 from ..geometry import Sphere, Surface, SurfacePoints
 from ..values import choice, show, string
 from .base import Edit, edit_from_dict
@@ -14,6 +14,7 @@ from .evaluate import MODES, lookup
 from .files import EditFile
 
 
+@checked_calls
 @dataclass
 class Edits:
     """The edit stack of one shape, oldest first, with undo/redo.

@@ -471,6 +471,8 @@ class _Solve:
                     _, images, p.theta, p.unknowns = added
             if self.polish and all(v.kind == "image" for v in r.views):
                 images = self._polish()
+            if self.bar.n < self.bar.total:  # the budget counted steps it did not need
+                self.bar.update(self.bar.total - self.bar.n)
             self.result.edits = [self.editable.snap(e) for e in p.edits()]
             self.result.views = [
                 ViewReport(v.kind, np.asarray(v.weights, np.float64),

@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import mitsuba as mi
 import numpy as np
 
-from ..errors import ShadeEditError
+from ..errors import ShadeEditError, checked_calls
 from .images import blur, coverage
 
 
+@checked_calls
 @dataclass
 class Target:
     """An image of how the object should look.
@@ -52,6 +53,7 @@ class Target:
     outside: str | None = None
 
 
+@checked_calls
 @dataclass
 class Strokes:
     """Strokes painted in image space: "highlight here", "darker here".
