@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import operator
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import islice
 
 import numpy as np
@@ -112,12 +112,12 @@ class _Delta:
         """This state's lattices, given its anchor's (bit for bit what they were)."""
         if self.lattice_faces is None:
             return self.lattice
+        # The part replaces exactly the faces where the two differ (none by its own
+        # ``checked``), and the result is checked as this state's lattices were.
         part = self.lattice
-        merged = Lattice.merge(anchor, Lattice(part.faces, part.res, part.offset, part.p,
-                                               part.n, part.faces[:0]),
+        merged = Lattice.merge(anchor, replace(part, checked=part.faces[:0]),
                                drop=self.lattice_faces)
-        return Lattice(merged.faces, merged.res, merged.offset, merged.p, merged.n,
-                       part.checked)
+        return replace(merged, checked=part.checked)
 
 
 class LookupField:
