@@ -115,7 +115,9 @@ def folder(tmp_path_factory):
 #: the hidden stack's, at 8 spp 3.5x. Where it lands depends on the seed (seeds 0, 1, 2:
 #: 41.2, 30.4, 33.2 dB in view from the first camera). More Levenberg-Marquardt steps (12),
 #: more starts (4), more iterations (48), 8 spp, the hidden kinds in order, or re-solving
-#: each edit with the others fixed (backfitting) do not reach the thresholds (27-42 dB).
+#: each edit with the others fixed (backfitting), a beam of two partial stacks (chosen by
+#: a 2 or a 16 spp loss) do not reach the thresholds (27-42 dB). Started at the hidden
+#: stack itself the solve ends at 47.9 / 40.2 dB: the shortfall is which minimum it finds.
 SHORT = {("figure", 3): "37.7 dB in view from its third camera, 33.5 held out"}
 CASES = [pytest.param(kind, n, id=f"{kind}-{n}", marks=[pytest.mark.xfail(
              strict=False, reason=f"below the issue's thresholds: {SHORT[kind, n]}")]
