@@ -243,7 +243,8 @@ def _define_class():
             j = dr.clip(mi.Int32(dr.floor(s2)), 0, r - 1)
             i = dr.select(i + j > r - 1, dr.maximum(r - 1 - j, 0), i)
             f1, f2 = s1 - mi.Float(i), s2 - mi.Float(j)
-            upper = f1 + f2 > 1
+            # No upper sub-triangle in the last row (a point a rounding past the far edge).
+            upper = (f1 + f2 > 1) & (i + j < r - 1)
 
             def at(i, j):
                 return mi.UInt32(j * (r + 1) - (j * (j - 1)) // 2 + i)

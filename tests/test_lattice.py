@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mi_shadeedit.edits.lattice import Lattice
+from mi_shadeedit.edits.lattice import Lattice, lattice_bary, locate, sample_at
 
 
 def _lattice(rng, faces, checked=()) -> Lattice:
@@ -78,3 +78,30 @@ def test_merge_onto_nothing_and_of_nothing():
     kept = Lattice.merge(a, Lattice.empty(), drop=[2])
     np.testing.assert_array_equal(kept.faces, [1])
     np.testing.assert_array_equal(kept.p, _per_face(a)[1][1])
+
+
+@pytest.mark.parametrize("res", [2, 3, 5])
+def test_a_point_a_rounding_past_a_faces_far_edge_reads_only_that_faces_samples(res):
+    """Barycentrics of a point carried onto a face can miss its far edge (b1 + b2 = 1) by a
+    rounding. The last row of sub-triangles has no upper one: such a point must blend that
+    face's own samples, as on the edge, not read past them (the next face's samples, or
+    past the end of the array for the last face: an IndexError in a three-edit solve)."""
+    # Samples that are a plane's: positions on the face (linear in the barycentrics), so
+    # the exact answer at any point of the face is known.
+    corners = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.0, 1, 0]])
+    b = lattice_bary(res)
+    p = b @ corners
+    n = np.tile([0.0, 0, 1], (len(p), 1))
+    size = len(p)
+    lat = Lattice(np.array([3, 7]), np.array([res, res]), np.array([0, size]),
+                  np.concatenate([p + 5.0, p]), np.concatenate([n, n]), np.array([3, 7]))
+    t = np.linspace(0.05, 0.95, 7)
+    on_edge = np.stack([np.zeros_like(t), 1 - t, t], axis=1)
+    past = on_edge + np.array([-2e-12, 1e-12, 1e-12])
+    corners_idx, _ = locate(res, past)
+    assert corners_idx.max() < size
+    for face in (3, 7):  # the first lattice, and the last one in the array
+        got_p, got_n = sample_at(lat, np.full(len(t), face), past, np.ones(len(t)))
+        want = on_edge @ corners + (5.0 if face == 3 else 0.0)
+        np.testing.assert_allclose(got_p, want, atol=1e-9)
+        np.testing.assert_allclose(got_n, np.tile([0.0, 0, 1], (len(t), 1)), atol=1e-12)

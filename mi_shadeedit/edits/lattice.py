@@ -84,7 +84,9 @@ def locate(res: int, bary: np.ndarray):
     over = i + j > res - 1
     i = np.where(over, np.maximum(res - 1 - j, 0), i)
     f1, f2 = s1 - i, s2 - j
-    upper = f1 + f2 > 1
+    # The last row has no upper sub-triangle: a point a rounding outside the face's far
+    # edge (b1 + b2 > 1) takes the lower one there, not samples past the face's own.
+    upper = (f1 + f2 > 1) & (i + j < res - 1)
     lower_c = np.stack([index(res, i, j), index(res, i + 1, j), index(res, i, j + 1)], 1)
     upper_c = np.stack([index(res, i + 1, j + 1), index(res, i, j + 1), index(res, i + 1, j)], 1)
     lower_w = np.stack([1 - f1 - f2, f1, f2], 1)
