@@ -342,6 +342,37 @@ def test_solve_without_push_leaves_the_session_as_it_was():
         inv.solve(s, [inv.Target(target, cam)], integrator=prb, correlated=True)
 
 
+def test_each_step_size_runs_the_whole_schedule_and_the_better_match_is_kept(monkeypatch):
+    """The schedule runs once per step size (solver.STEP_SCALES) and the descent whose edits
+    match best at the scoring spp is the one pushed: the same as each step size's own
+    solve, the one of them that scores lower."""
+    from mi_shadeedit.inverse import solver
+
+    s = _session()
+    cam = s.camera((R, R))
+    _apply(s, _hidden_drags(s, 1))
+    target = s.render(spp=SPP, sensor=cam)
+    s.undo()
+
+    def run(**kw):
+        return inv.solve(s, [inv.Target(target, cam)], edits=1, iterations=8, progress=False,
+                         **kw)
+
+    alone = {}
+    for scale in solver.STEP_SCALES:
+        monkeypatch.setattr(solver, "STEP_SCALES", (scale,))
+        alone[scale] = run(push=False)
+    monkeypatch.undo()
+    assert len(solver.STEP_SCALES) >= 2
+    both = run()
+    assert [d["step"] for d in both.descents] == list(solver.STEP_SCALES)
+    assert [d["score"] for d in both.descents] == [alone[k].score for k in solver.STEP_SCALES]
+    best = min(alone, key=lambda k: alone[k].score)
+    assert [d["kept"] for d in both.descents] == [k == best for k in solver.STEP_SCALES]
+    assert both.edits == alone[best].edits == list(s.edits.drags)
+    assert both.score == alone[best].score and np.isfinite(both.score)
+
+
 def test_bad_inputs_are_one_line_errors(tmp_path):
     s = _session()
     cam = s.camera((R, R))

@@ -8,12 +8,13 @@ the count (``edits=n``) and the kinds it may use (drag, scale, rotate). PSNRs ar
 pixels the object covers fully, result and target rendered at the same 16 spp and seed.
 Held-out cameras are two the solve never saw.
 
-Measured on this machine's 2 shared cores (AMD EPYC, 2026-12-18 afternoon, a quiet host;
-pytest -s prints them), against the issue's thresholds (>= 40 dB in view, >= 35 dB held
-out, each >= 10 dB better than the unedited object), worst in view / worst held out: ball 1,
-2, 3 edits 61.6 / 64.0, 58.9 / 59.6, 50.3 / 47.1 dB in 0.5, 1.6, 3.4 s; lumpy 61.9 / 56.0,
-61.7 / 62.3, 42.8 / 36.9 dB in 3.5, 13, 29 s; the figure 53.4 / 47.4, 51.8 / 39.2 dB in 7,
-31 s. Below them: see SHORT. The whole file took 3 minutes (6 on a busy host).
+Measured on this machine's 2 shared cores (AMD EPYC, 2026-12-18 evening; pytest -s prints
+them), against the issue's thresholds (>= 40 dB in view, >= 35 dB held out, each >= 10 dB
+better than the unedited object), worst in view / worst held out: ball 1, 2, 3 edits 61.6 /
+64.0, 58.9 / 59.6, 49.9 / 47.0 dB in 0.8, 3.3, 7.2 s; lumpy 61.9 / 56.1, 61.7 / 62.3, 41.8 /
+41.1 dB in 7, 27, 50-100 s; the figure 53.4 / 47.4, 51.8 / 39.2, 47.9 / 43.4 dB in 15, 66,
+120 s. The whole file took 5.5 minutes (9 on a busy host). The figure's three-edit stack
+passes at the default seed; at other render seeds it can end below (BENCHMARKS.md).
 """
 
 import math
@@ -108,25 +109,11 @@ def folder(tmp_path_factory):
     return tmp_path_factory.mktemp("inverse-recovery")
 
 
-#: Cases below the issue's thresholds today, measured (2026-12-18, 24 iterations per edit
-#: and 4 Levenberg-Marquardt steps; BENCHMARKS.md). They run and print what they reach, not
-#: strict. The figure's three-edit stack settles on two drags and a scale (the hidden one is
-#: a drag, a scale and a rotate), in a local minimum: at the solve's 2 spp its loss is 1.3x
-#: the hidden stack's, at 8 spp 3.5x. Where it lands depends on the seed (seeds 0, 1, 2:
-#: 41.2, 30.4, 33.2 dB in view from the first camera). More Levenberg-Marquardt steps (12),
-#: more starts (4), more iterations (48), 8 spp, the hidden kinds in order, or re-solving
-#: each edit with the others fixed (backfitting), a beam of two partial stacks (chosen by
-#: a 2 or a 16 spp loss) do not reach the thresholds (27-42 dB). Started at the hidden
-#: stack itself the solve ends at 47.9 / 40.2 dB: the shortfall is which minimum it finds.
-SHORT = {("figure", 3): "37.7 dB in view from its third camera, 33.5 held out"}
-CASES = [pytest.param(kind, n, id=f"{kind}-{n}", marks=[pytest.mark.xfail(
-             strict=False, reason=f"below the issue's thresholds: {SHORT[kind, n]}")]
-             if (kind, n) in SHORT else [])
-         for kind, n in [("ball", 1), ("ball", 2), ("ball", 3), ("lumpy", 1), ("lumpy", 2),
-                         ("lumpy", 3), ("figure", 1), ("figure", 2), ("figure", 3)]]
+CASES = [("ball", 1), ("ball", 2), ("ball", 3), ("lumpy", 1), ("lumpy", 2), ("lumpy", 3),
+         ("figure", 1), ("figure", 2), ("figure", 3)]
 
 
-@pytest.mark.parametrize("kind, count", CASES)
+@pytest.mark.parametrize("kind, count", CASES, ids=[f"{k}-{n}" for k, n in CASES])
 def test_a_hidden_stack_is_recovered_in_view_and_from_cameras_not_used(kind, count, folder):
     s = se.Session(_scene(kind, folder), width=R, height=R)
     views = VIEWS[:count]

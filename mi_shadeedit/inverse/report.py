@@ -9,6 +9,7 @@ it cannot add light that is not) and draw it (:meth:`Result.write_residual`). Th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -73,6 +74,12 @@ class Result:
         What the solve could not match, in words.
     seconds
         Wall time of the solve.
+    score
+        The unblurred loss of the solved edits at the solve's scoring samples per pixel
+        (:data:`~.solver.SCORE_SPP`), which chose among the descents.
+    descents
+        Each run of the schedule, one per step size: its step (times ``learning_rate``),
+        score, number of edits and whether it was kept.
     """
 
     edits: list[Edit]
@@ -85,6 +92,8 @@ class Result:
     views: list[ViewReport] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    score: float = math.inf
+    descents: list[dict] = field(default_factory=list)
 
     def plot(self, path: str | Path, size: tuple[int, int] = (480, 240)) -> Path:
         """Write the loss history as a PNG (matplotlib, the ``plot`` extra): log loss per

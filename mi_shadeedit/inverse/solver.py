@@ -32,6 +32,9 @@ The schedule, per edit added (each choice measured in ``BENCHMARKS.md``):
    loss, with the Jacobian of the renders by forward differences at one seed. Adam's steps
    are as long whatever the gradient, so it circles the answer; a Gauss-Newton step is
    sized by the curvature (the two-edit stacks on the coarse meshes: 39.9 -> 61.7 dB).
+6. **Two step sizes.** All of the above runs once per step size of :data:`STEP_SCALES`
+   (Adam's full steps and half), and the edits that match best at :data:`SCORE_SPP` are
+   kept: long steps carry a highlight far, short ones keep what the edits below found.
 
 Mitsuba's analytic ``sphere`` differentiates through the BSDF's lookup loop only in Dr.Jit's
 evaluated mode, so the solve turns the symbolic loops, conditionals and calls off while it
@@ -63,6 +66,13 @@ from .unknowns import SOLVABLE
 POLISH_STEPS = 4
 POLISH_FD = 3.0
 
+#: The whole schedule runs once per step size (times ``learning_rate``), and the result that
+#: matches best at :data:`SCORE_SPP` samples per pixel (seed :data:`SCORE_SEED`) is kept:
+#: the best step differs from case to case (BENCHMARKS.md: the figure's three-edit stack
+#: 38.2 -> 47.9 dB with half steps, its two-edit stack 51.8 -> 36.9).
+STEP_SCALES = (1.0, 0.5)
+SCORE_SPP = 16
+SCORE_SEED = 104729
 #: Default blur schedule, in pixels at 64 pixels across (scaled with the resolution).
 SIGMAS = (6.0, 3.0, 1.5, 0.0)
 #: Largest blur of a stage, in pixels at 64 pixels across.
@@ -166,6 +176,14 @@ class Renderer:
 
     def losses(self, images, sigma: float) -> float:
         return sum(v.loss(img, sigma)[0] for v, img in zip(self.views, images, strict=True))
+
+    def score(self, problem: Problem) -> float:
+        """The unblurred loss at :data:`SCORE_SPP` samples per pixel, one fixed seed."""
+        spp, self.spp = self.spp, max(self.spp, SCORE_SPP)
+        try:
+            return self.losses(self.render_all(problem, SCORE_SEED), 0.0)
+        finally:
+            self.spp = spp
 
     def gradient(self, problem: Problem, sigma: float, seed: int):
         """(objective, full-resolution loss, dL/dtheta) at the problem's parameters."""
@@ -400,8 +418,8 @@ def solve(
     resolution = max(int(v.sensor.film().crop_size()[0]) for v in views)
     stages = _sigmas(sigmas, resolution, bool(start))
     renderer = Renderer(session, editable, views, spp, seed, integrator, correlated, key)
-    result = _Solve(session, editable, renderer, stages, iterations, starts, learning_rate,
-                    progress, polish).run(count, kinds, start)
+    result = _descents(session, editable, renderer, stages, iterations, starts,
+                       learning_rate, progress, polish, count, kinds, start)
     final = [e for e in result.edits]
     if not (all(np.isfinite(result.history)) and result.history):
         raise ShadeEditError("the solve did not reach a finite loss; nothing was pushed")
@@ -414,29 +432,55 @@ def solve(
     return result
 
 
+def _per_stage(iterations: int, stages) -> list[int]:
+    """Gradient steps of each stage: ``iterations`` split evenly."""
+    return [iterations // len(stages) + (i < iterations % len(stages))
+            for i in range(len(stages))]
+
+
+def _descents(session, editable, renderer, stages, iterations, starts, learning_rate,
+              progress, polish, count, kinds, start) -> Result:
+    """The whole schedule once per step size of :data:`STEP_SCALES`; the result whose
+    edits match best at :data:`SCORE_SPP` (the solve's own few samples per pixel tell two
+    close answers apart badly)."""
+    from tqdm import tqdm
+
+    steps = ((count or MAX_AUTO) * iterations + sum(_per_stage(iterations, stages)[-2:])
+             + polish)
+    bar = tqdm(total=steps * len(STEP_SCALES), desc="inverse edit", disable=not progress,
+               leave=False, unit="it")
+    results = []
+    try:
+        for scale in STEP_SCALES:
+            results.append(_Solve(session, editable, renderer, stages, iterations, starts,
+                                  learning_rate * scale, bar, polish).run(count, kinds, start))
+        if bar.n < bar.total:  # the budget counted steps it did not need
+            bar.update(bar.total - bar.n)
+    finally:
+        bar.close()
+    best = min(results, key=lambda res: res.score)
+    best.descents = [{"step": scale, "score": res.score, "edits": len(res.edits),
+                      "kept": res is best} for scale, res in zip(STEP_SCALES, results,
+                                                                  strict=True)]
+    return best
+
+
 class _Solve:
-    """One solve's schedule (see the module docstring)."""
+    """One solve's schedule at one step size (see the module docstring)."""
 
     def __init__(self, session, editable, renderer: Renderer, stages, iterations, starts,
-                 learning_rate, progress, polish=POLISH_STEPS):
+                 learning_rate, bar, polish=POLISH_STEPS):
         self.session, self.editable, self.renderer = session, editable, renderer
         self.stages, self.starts, self.learning_rate = stages, starts, learning_rate
-        self.per_stage = [iterations // len(stages) + (i < iterations % len(stages))
-                          for i in range(len(stages))]
-        self.iterations, self.progress, self.polish = iterations, progress, polish
+        self.per_stage = _per_stage(iterations, stages)
+        self.iterations, self.bar, self.polish = iterations, bar, polish
         pixels = sum(float(v.coverage.sum()) for v in renderer.views)
         self.problem = problem(session, editable, pixels)
         self.result = Result([], editable.id)
         self.kernel = editable.edits.default_kernel
 
     def run(self, count, kinds, start) -> Result:
-        from tqdm import tqdm
-
         r, p = self.renderer, self.problem
-        budget = ((count or MAX_AUTO) * self.iterations + sum(self.per_stage[-2:])
-                  + self.polish)
-        self.bar = tqdm(total=budget, desc="inverse edit", disable=not self.progress,
-                        leave=False, unit="it")
         flags = EVALUATED if isinstance(p, SphereProblem) else ()
         saved = [(f, dr.flag(f)) for f in flags]
         try:
@@ -471,8 +515,7 @@ class _Solve:
                     _, images, p.theta, p.unknowns = added
             if self.polish and all(v.kind == "image" for v in r.views):
                 images = self._polish()
-            if self.bar.n < self.bar.total:  # the budget counted steps it did not need
-                self.bar.update(self.bar.total - self.bar.n)
+            self.result.score = r.score(p)
             self.result.edits = [self.editable.snap(e) for e in p.edits()]
             self.result.views = [
                 ViewReport(v.kind, np.asarray(v.weights, np.float64),
@@ -483,7 +526,6 @@ class _Solve:
         finally:
             for f, value in saved:
                 dr.set_flag(f, value)
-            self.bar.close()
             p.restore()
             r.use_light(None)
         return self.result
@@ -649,7 +691,8 @@ class _Solve:
         # Finer stages take smaller steps: Adam's steps are as long whatever the gradient,
         # and near the answer a long one jumps past it.
         shrink = (sigma + 1) / (self.stages[0] + 1)
-        adam = Adam(p.rates() * self.learning_rate * shrink)
+        rates = p.rates() * self.learning_rate * shrink
+        adam = Adam(rates)
         # One seed per stage: a deterministic descent within it, and no overfitting to one
         # set of pixel samples over the whole solve.
         stage_seed = (r.seed + 7919 * (k * len(self.stages) + stage + 1)) % 2**32
@@ -661,7 +704,7 @@ class _Solve:
                 # The step took an edit where the surface does not reach (its points on two
                 # parts of the mesh): back to the last place that worked, smaller steps.
                 p.theta, p.unknowns = self._valid[0].copy(), list(self._valid[1])
-                adam = Adam(p.rates() * self.learning_rate * shrink * 0.5 ** (1 + i % 4))
+                adam = Adam(rates * 0.5 ** (1 + i % 4))
                 objective, fine, grad = r.gradient(p, sigma, stage_seed)
             self._valid = (p.theta.copy(), list(p.unknowns))
             if sigma == 0 and (best is None or fine < best[0]):

@@ -37,6 +37,10 @@ SCALE_FACTORS = (0.6, 0.8, 1.25, 1.6)
 ANGLES = (-40.0, -20.0, 20.0, 40.0)
 #: Smallest and largest radius of a solve, as multiples of the surface size.
 RADII = (0.02, 4.0)
+#: Adam's step size (before the stage's shrink and the decay within it): of the surface size
+#: for chart coordinates; of logs and angles (radians).
+POINT_RATE = 0.03
+RATE = 0.05
 #: Finite-difference step: of the surface size for chart coordinates; of logs and angles.
 FD_STEP = 1e-3
 
@@ -94,8 +98,9 @@ class Unknown:
         return type(self)(self.surface, self.make(theta))
 
     def rates(self) -> np.ndarray:
-        """Adam's step size per parameter: 3% of the surface size in the charts, 0.05 else."""
-        return np.array([0.03 * self.surface.size if n[0] in "uv" else 0.05
+        """Adam's step size per parameter: :data:`POINT_RATE` of the surface size in the
+        charts, :data:`RATE` else."""
+        return np.array([POINT_RATE * self.surface.size if n[0] in "uv" else RATE
                          for n in self.names])
 
     def steps(self) -> np.ndarray:
