@@ -69,6 +69,13 @@ CASES = [
     ("Inf image", "finite", T(np.full((R, R, 3), np.inf)), {}),
     ("negative image", ">= 0", T(np.full((R, R, 3), -1.0)), {}),
     ("wrong size for the sensor", "sensor renders", T(np.zeros((R + 8, R + 8, 3))), {}),
+    # Refused before a copy of it is made (that one alone would be 224 GiB).
+    ("an image too big to render", "100000x100000 pixels: at most 16384",
+     T(np.broadcast_to(np.float32(0), (100_000, 100_000, 3))), {}),
+    ("an image wider than a render", "20000x8 pixels: at most 16384",
+     T(np.zeros((8, 20_000, 3), np.float32)), {}),
+    ("a mask too big", "mask is 100000x100000",
+     T(mask=np.broadcast_to(True, (100_000, 100_000))), {}),
     # Target.sensor, mask, weight, light
     ("sensor a string", "sensor must be a Mitsuba sensor",
      lambda s, c, i: [inv.Target(i, "camera")], {}),

@@ -16,6 +16,7 @@ import mitsuba as mi
 import numpy as np
 
 from ..errors import ShadeEditError, checked_calls
+from ..fileio import MAX_PIXELS, MAX_SIDE
 from .images import blur, coverage
 
 
@@ -144,6 +145,10 @@ def _numbers(value, name: str, negative: bool = False) -> np.ndarray:
         a = np.asarray(value)
     except (ValueError, TypeError) as e:  # ragged lists
         raise ShadeEditError(f"{name} must be an array of numbers ({e})") from None
+    # Before the float64 copy: an image too big to render would not fit in memory either.
+    if a.ndim >= 2 and (max(a.shape[:2]) > MAX_SIDE or a.shape[0] * a.shape[1] > MAX_PIXELS):
+        raise ShadeEditError(f"{name} is {a.shape[1]}x{a.shape[0]} pixels: at most {MAX_SIDE}"
+                             f" a side and 2**26 pixels")
     if a.dtype == bool:
         a = a.astype(np.float64)
     if not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
