@@ -1,5 +1,6 @@
-"""The shadeedit command: render, render-sequence, edit, new (a scene for your own mesh), demo
-and doctor.
+"""The shadeedit command: render, render-sequence, edit, new, demo and doctor.
+
+(``new`` writes a scene for your own mesh.)
 
 Every user error is one line on stderr and exit status 2; no output file is written unless the
 whole render succeeded (it is written to a temporary file and renamed). Ctrl-C exits with

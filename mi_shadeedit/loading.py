@@ -53,6 +53,10 @@ class LoadedScene:
 
 
 def _config() -> mi.parser.ParserConfig:
+    if mi.variant() is None:  # as a Session would: the default variant, shadeedit in it
+        from . import register
+
+        register()
     cfg = mi.parser.ParserConfig(mi.variant())
     cfg.parallel = False
     cfg.merge_meshes = False

@@ -345,7 +345,7 @@ def test_solve_without_push_leaves_the_session_as_it_was():
 def test_each_step_size_runs_the_whole_schedule_and_the_better_match_is_kept(monkeypatch):
     """The schedule runs once per step size (solver.STEP_SCALES) and the descent whose edits
     match best at the scoring spp is the one pushed: the same as each step size's own
-    solve, the one of them that scores lower."""
+    solve, the one of them that scores lower (by the margin)."""
     from mi_shadeedit.inverse import solver
 
     s = _session()
@@ -366,11 +366,52 @@ def test_each_step_size_runs_the_whole_schedule_and_the_better_match_is_kept(mon
     assert len(solver.STEP_SCALES) >= 2
     both = run()
     assert [d["step"] for d in both.descents] == list(solver.STEP_SCALES)
-    assert [d["score"] for d in both.descents] == [alone[k].score for k in solver.STEP_SCALES]
-    best = min(alone, key=lambda k: alone[k].score)
+    # Dr.Jit's parallel sums make a solve reproducible to about 1e-5, not bit for bit.
+    assert [d["score"] for d in both.descents] == pytest.approx(
+        [alone[k].score for k in solver.STEP_SCALES], rel=1e-3)
+    best = solver.STEP_SCALES[0]  # a later step size only where it is clearly better
+    for k in solver.STEP_SCALES[1:]:
+        if alone[k].score < (1 - solver.SCORE_MARGIN) * alone[best].score:
+            best = k
     assert [d["kept"] for d in both.descents] == [k == best for k in solver.STEP_SCALES]
-    assert both.edits == alone[best].edits == list(s.edits.drags)
-    assert both.score == alone[best].score and np.isfinite(both.score)
+    assert both.edits == list(s.edits.drags) and len(both.edits) == len(alone[best].edits)
+    for e, f in zip(both.edits, alone[best].edits, strict=True):
+        assert type(e) is type(f)
+        np.testing.assert_allclose(np.concatenate([e.source, e.target, [e.radius]]),
+                                   np.concatenate([f.source, f.target, [f.radius]]), atol=1e-3)
+    assert both.score == pytest.approx(alone[best].score, rel=1e-3) and np.isfinite(both.score)
+
+
+def test_an_ad_integrator_is_known_as_one_first_thing_in_a_process():
+    """Mitsuba's Python integrators load from two module paths, each with its own
+    ADIntegrator class: a prb loaded first thing in a process was taken for a non-AD
+    integrator, rendered in its suspended-gradient render(), and the solve's first step
+    raised a bare Dr.Jit RuntimeError (the suite hid it: another module loaded first).
+    Also ``load_dict`` before any Session: it sets the default variant, as a Session does."""
+    script = f"""
+import numpy as np
+import mi_shadeedit as se
+from mi_shadeedit import inverse as inv
+prb = se.load_dict({{"type": "prb", "max_depth": 2}})
+s = se.Session({str(SPHERE_XML)!r}, width=24, height=24)
+cam = s.camera((24, 24))
+target = s.render(spp=4, sensor=cam)
+try:
+    inv.solve(s, [inv.Target(target, cam)], integrator=prb, correlated=True, progress=False)
+except se.ShadeEditError as e:
+    print("refused:", e)
+res = inv.solve(s, [inv.Target(target, cam)], edits=1, iterations=2, polish=0, push=False,
+                progress=False, integrator=prb)
+print("solved", len(res.edits), bool(np.isfinite(res.score)))
+"""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "refused: correlated gradients need a non-AD integrator" in r.stdout, r.stdout
+    assert "solved 1 True" in r.stdout, r.stdout
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path):

@@ -78,8 +78,10 @@ class Result:
         The unblurred loss of the solved edits at the solve's scoring samples per pixel
         (:data:`~.solver.SCORE_SPP`), which chose among the descents.
     descents
-        Each run of the schedule, one per step size: its step (times ``learning_rate``),
-        score, number of edits and whether it was kept.
+        Each run of the schedule, one per step size: its ``step`` (the factor on
+        ``learning_rate``: 1.0, 0.5), ``score``, number of ``edits`` and whether it was
+        ``kept`` (the lowest score, a later step only if lower by
+        :data:`~.solver.SCORE_MARGIN`).
     """
 
     edits: list[Edit]

@@ -73,6 +73,10 @@ POLISH_FD = 3.0
 STEP_SCALES = (1.0, 0.5)
 SCORE_SPP = 16
 SCORE_SEED = 104729
+#: A later step size is kept only if it scores this fraction lower than the one before:
+#: two descents that end at one answer score a few millionths apart, and which of them is
+#: lower varies from run to run with the order of Dr.Jit's parallel sums.
+SCORE_MARGIN = 0.01
 #: Default blur schedule, in pixels at 64 pixels across (scaled with the resolution).
 SIGMAS = (6.0, 3.0, 1.5, 0.0)
 #: Largest blur of a stage, in pixels at 64 pixels across.
@@ -112,9 +116,10 @@ class Renderer:
         self.spp, self.seed = spp, seed
         self.analytic = not hasattr(editable, "field")
         self.integrator = self._integrator(integrator)
-        from mitsuba.ad.integrators.common import ADIntegrator
-
-        ad = isinstance(self.integrator, ADIntegrator)
+        # By name: Mitsuba's Python integrators load from two module paths (mitsuba.ad and
+        # mitsuba.python.ad), each with its own ADIntegrator class.
+        ad = any(c.__name__ in ("ADIntegrator", "CppADIntegrator")
+                 for c in type(self.integrator).__mro__)
         if (correlated or self.analytic) and ad:
             why = "an analytic shape needs" if self.analytic else "correlated gradients need"
             raise ShadeEditError(f"{why} a non-AD integrator (e.g. direct):"
@@ -442,7 +447,7 @@ def _descents(session, editable, renderer, stages, iterations, starts, learning_
               progress, polish, count, kinds, start) -> Result:
     """The whole schedule once per step size of :data:`STEP_SCALES`; the result whose
     edits match best at :data:`SCORE_SPP` (the solve's own few samples per pixel tell two
-    close answers apart badly)."""
+    close answers apart badly), by :data:`SCORE_MARGIN`."""
     from tqdm import tqdm
 
     steps = ((count or MAX_AUTO) * iterations + sum(_per_stage(iterations, stages)[-2:])
@@ -458,7 +463,10 @@ def _descents(session, editable, renderer, stages, iterations, starts, learning_
             bar.update(bar.total - bar.n)
     finally:
         bar.close()
-    best = min(results, key=lambda res: res.score)
+    best = results[0]
+    for res in results[1:]:
+        if res.score < (1 - SCORE_MARGIN) * best.score:
+            best = res
     best.descents = [{"step": scale, "score": res.score, "edits": len(res.edits),
                       "kept": res is best} for scale, res in zip(STEP_SCALES, results,
                                                                   strict=True)]
