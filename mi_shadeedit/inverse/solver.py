@@ -465,7 +465,8 @@ def _descents(session, editable, renderer, stages, iterations, starts, learning_
         bar.close()
     best = results[0]
     for res in results[1:]:
-        if res.score < (1 - SCORE_MARGIN) * best.score:
+        # A descent whose score is not finite (NaN compares false) never stays kept.
+        if not np.isfinite(best.score) or res.score < (1 - SCORE_MARGIN) * best.score:
             best = res
     best.descents = [{"step": scale, "score": res.score, "edits": len(res.edits),
                       "kept": res is best} for scale, res in zip(STEP_SCALES, results,
