@@ -382,6 +382,44 @@ def test_each_step_size_runs_the_whole_schedule_and_the_better_match_is_kept(mon
     assert both.score == pytest.approx(alone[best].score, rel=1e-3) and np.isfinite(both.score)
 
 
+def test_with_several_kinds_each_kind_descends_and_the_one_that_scores_best_is_kept():
+    """An added edit's best start of each kind descends every stage, and the one that scores
+    best stays (a blurred loss after the first stage tells a scale from a turn badly). With
+    one start a kind, each kind's descent is that kind's own solve: per step size, the
+    solve's score is the lowest of theirs, and its edit is that kind. (To 1%: a kind's
+    descent after another's ended 0.25% off its own solve's, measured; not bit for bit.)"""
+    from mi_shadeedit.inverse import solver
+
+    s = _session()
+    cam = s.camera((R, R))
+    x, y = _highlight(s.render(spp=SPP, sensor=cam))
+    centre = s.pick(x + 6, y + 4, sensor=cam).point
+    s.edit(Scale(centre, 1.5, 0.5 * s.editable().surface.size))
+    target = s.render(spp=SPP, sensor=cam)
+    s.undo()
+
+    def run(kinds):
+        return inv.solve(s, [inv.Target(target, cam)], edits=1, kinds=kinds, starts=1,
+                         iterations=8, polish=0, push=False, progress=False)
+
+    both = run(("drag", "scale"))
+    alone = {k: run((k,)) for k in ("drag", "scale")}
+    finalists = both.tried[0]["finalists"]
+    print(f"\nfinalists {finalists}; alone"
+          f" {[(k, [d['score'] for d in r.descents]) for k, r in alone.items()]}")
+    assert sorted(f["kind"] for f in finalists) == ["drag", "scale"]
+    for i, step in enumerate(solver.STEP_SCALES):
+        scores = {k: r.descents[i]["score"] for k, r in alone.items()}
+        assert both.descents[i]["step"] == step
+        low, high = sorted(scores.values())
+        assert low < 0.95 * high  # the kinds are told apart (else the case shows nothing)
+        assert both.descents[i]["score"] == pytest.approx(low, rel=1e-2)
+    kept = next(i for i, d in enumerate(both.descents) if d["kept"])
+    winner = min(alone, key=lambda k: alone[k].descents[kept]["score"])
+    assert [e.type for e in both.edits] == [winner]
+    assert not s.edits.drags  # push=False
+
+
 def test_an_ad_integrator_is_known_as_one_first_thing_in_a_process():
     """Mitsuba's Python integrators load from two module paths, each with its own
     ADIntegrator class: a prb loaded first thing in a process was taken for a non-AD

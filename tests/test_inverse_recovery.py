@@ -3,19 +3,19 @@ sphere and on coarse real-like meshes, and a highlight put where a moved light w
 
 Hidden stacks (made from pixels as a user makes them, with the editor's default radii: a
 drag's 3 |A - B| along the surface, an operator's half the surface size) of 1, 2 and 3
-edits, seen from as many cameras (and 4 on the sphere, from 3); every solve starts from the
-unedited object and is told the count (``edits=n``) and the kinds it may use (drag, scale,
-rotate). PSNRs are on the pixels the object covers fully, result and target rendered at the
-same 16 spp and seed. Held-out cameras are two the solve never saw.
+edits, seen from as many cameras (and 4 on the sphere and the lumpy mesh, from 3); every
+solve starts from the unedited object and is told the count (``edits=n``) and the kinds it
+may use (drag, scale, rotate). PSNRs are on the pixels the object covers fully, result and
+target rendered at the same 16 spp and seed. Held-out cameras are two the solve never saw.
 
-Measured on this machine's 2 shared cores (AMD EPYC, 2026-12-18 evening; pytest -s prints
+Measured on this machine's 2 shared cores (AMD EPYC, 2026-12-18 night; pytest -s prints
 them), against the issue's thresholds (>= 40 dB in view, >= 35 dB held out, each >= 10 dB
 better than the unedited object), worst in view / worst held out: ball 1, 2, 3, 4 edits
-61.6 / 64.0, 58.9 / 59.6, 49.9 / 47.0, 49.9 / 47.0 dB in 0.8, 3.3, 7.2, 14 s; lumpy 61.9 /
-56.1, 61.7 / 62.3, 41.8 / 41.1 dB in 7, 27, 50-100 s; the figure 53.4 / 47.4, 51.8 / 39.2,
-47.9 / 43.4 dB in 15, 66, 120 s. The whole file took 5.5 minutes (9 on a busy host). The
-figure's three-edit stack passes at the default seed; at other render seeds it can end
-below (BENCHMARKS.md).
+61.6 / 64.0, 58.9 / 59.7, 50.1 / 46.9, 50.2 / 47.2 dB in 0.9, 5.2, 12, 21 s; lumpy 1-4
+61.9 / 56.0, 61.7 / 62.3, 42.5 / 42.2, 43.0 / 42.1 dB in 8, 71, 122, 238 s; the figure 1-3
+53.4 / 47.4, 53.7 / 44.1, 47.9 / 43.4 dB in 18, 128, 213 s. The whole file took 14.7
+minutes. The figure's three-edit stack at render seeds 1 and 2 (not run here): 44.7 / 41.6
+and 46.0 / 37.0 dB.
 """
 
 import math
@@ -113,10 +113,8 @@ def folder(tmp_path_factory):
     return tmp_path_factory.mktemp("inverse-recovery")
 
 
-#: (The lumpy mesh's four-edit stack, measured once: 38.9 dB from its third camera, short of
-#: 40, in 186 s; not run here.)
 CASES = [("ball", 1), ("ball", 2), ("ball", 3), ("ball", 4), ("lumpy", 1), ("lumpy", 2),
-         ("lumpy", 3), ("figure", 1), ("figure", 2), ("figure", 3)]
+         ("lumpy", 3), ("lumpy", 4), ("figure", 1), ("figure", 2), ("figure", 3)]
 
 
 @pytest.mark.parametrize("kind, count", CASES, ids=[f"{k}-{n}" for k, n in CASES])

@@ -61,13 +61,16 @@ class Result:
     start
         The edits the descent started from (the global step's choice, or ``start``).
     history
-        The full-resolution (unblurred) loss at every iteration.
+        The full-resolution (unblurred) loss at every iteration (with several kinds, each
+        finalist's descent in turn).
     objective
         The loss each iteration minimised (blurred by its stage's sigma).
     sigmas
         The blur (pixels) of each iteration.
     tried
-        Every edit the solve tried to add: kind, loss before and after, kept or not.
+        Every edit the solve tried to add: ``kind``, loss ``before`` and ``after``, ``kept``
+        or not, and its ``finalists``: each kind that descended every stage and its
+        ``score`` (0 where it was the only one).
     views
         Per target, the wanted look and the renders before and after (:class:`ViewReport`).
     notes

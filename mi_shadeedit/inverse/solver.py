@@ -15,12 +15,16 @@ The schedule, per edit added (each choice measured in ``BENCHMARKS.md``):
    (:meth:`.unknowns.Unknown.guesses`: a drag's B on the residual's peaks, A where the render
    shows what B wants, three radii; operators on the current highlight); each is scored by
    one render at the coarsest blur.
-2. **Several starts.** The best ``starts`` proposals (the best of each kind first) each
-   descend through the coarsest stage; the one with the lowest loss goes on.
+2. **Several starts.** The best proposal of each kind, and the next best up to ``starts``,
+   each descend through the coarsest stage; the lowest of each kind goes on.
 3. **Coarse to fine.** Stages of Gaussian-blurred losses, ``sigmas`` pixels down to 0 (a
    highlight that must travel gives no gradient where it is not; blurred, it does), with
    Adam, steps decaying within each stage, one render seed per stage, charts re-centred at
-   each stage. All the solved edits move together.
+   each stage. All the solved edits move together. With several kinds, each kind's start
+   that the coarsest stage left within :data:`FINALIST_RATIO` of the best descends every
+   stage, and the one that scores best (:data:`SCORE_SPP`) stays: after a blurred stage a
+   scale and a turn of the same highlight look alike, and the coarse choice was wrong in
+   two of three render seeds of the figure's three-edit stack (BENCHMARKS.md).
    Where that ends worse than the edits below it without the new one, the new one begins
    again as its kind's neutral edit (:meth:`.unknowns.Unknown.neutral`) and descends the
    finer stages; the best of the two (or the neutral edit itself) stays, so an added edit
@@ -77,6 +81,12 @@ SCORE_SEED = 104729
 #: two descents that end at one answer score a few millionths apart, and which of them is
 #: lower varies from run to run with the order of Dr.Jit's parallel sums.
 SCORE_MARGIN = 0.01
+#: Of an added edit's starts, the best of each kind (up to this many kinds) descends every
+#: stage, and the one that scores best stays ...
+FINALISTS = 3
+#: ... unless its first stage ended this many times higher than the best kind's (a first
+#: drag: the operators' ended 6-8x higher on the figure).
+FINALIST_RATIO = 3.0
 #: Default blur schedule, in pixels at 64 pixels across (scaled with the resolution).
 SIGMAS = (6.0, 3.0, 1.5, 0.0)
 #: Largest blur of a stage, in pixels at 64 pixels across.
@@ -360,7 +370,7 @@ def solve(
         the count is theirs.
     starts
         How many of the global step's best proposals descend through the first stage
-        before the best goes on (1 to 16).
+        (1 to 16; the best of each kind always does).
     polish
         Levenberg-Marquardt steps after the descent (0 to 100; 0: none), on image targets:
         each renders the views once per parameter of the solved edits.
@@ -450,8 +460,11 @@ def _descents(session, editable, renderer, stages, iterations, starts, learning_
     close answers apart badly), by :data:`SCORE_MARGIN`."""
     from tqdm import tqdm
 
-    steps = ((count or MAX_AUTO) * iterations + sum(_per_stage(iterations, stages)[-2:])
-             + polish)
+    # At most: per edit, its starts' first stages and its finalists' other ones.
+    per_stage = _per_stage(iterations, stages)
+    per_edit = (max(starts, len(kinds)) * per_stage[0]
+                + min(len(kinds), FINALISTS) * sum(per_stage[1:]))
+    steps = (count or MAX_AUTO) * per_edit + sum(per_stage[-2:]) + polish
     bar = tqdm(total=steps * len(STEP_SCALES), desc="inverse edit", disable=not progress,
                leave=False, unit="it")
     results = []
@@ -487,6 +500,7 @@ class _Solve:
         self.problem = problem(session, editable, pixels)
         self.result = Result([], editable.id)
         self.kernel = editable.edits.default_kernel
+        self.finalists: list[dict] = []  # of the edit added last
 
     def run(self, count, kinds, start) -> Result:
         r, p = self.renderer, self.problem
@@ -507,7 +521,8 @@ class _Solve:
                 if new > loss:
                     images, new = self._from_neutral(k, kept, images, new)
                 self.result.tried.append({"kind": p.unknowns[-1].kind, "before": loss,
-                                          "after": new, "kept": True})
+                                          "after": new, "kept": True,
+                                          "finalists": self.finalists})
                 if count is None and not new <= (1 - MIN_GAIN) * loss:
                     p.theta, p.unknowns = kept
                     self.result.tried[-1]["kept"] = False
@@ -564,7 +579,7 @@ class _Solve:
         if not candidates:
             raise ShadeEditError("the residual shows nowhere to begin an edit (is the shape"
                                  " seen fully in a view?)")
-        best = None
+        best: dict[str, tuple] = {}  # per kind: the start that ends the first stage lowest
         for edit in candidates:
             p.theta, p.unknowns = kept[0].copy(), list(kept[1])
             p.add(edit)
@@ -572,13 +587,29 @@ class _Solve:
             self.result.start.append(edit)
             self._stage(k, 0)
             loss = r.losses(r.render_all(p), self.stages[0])
-            if best is None or loss < best[0]:
-                best = (loss, p.theta.copy(), list(p.unknowns), edit)
+            kind = p.unknowns[-1].kind
+            if kind not in best or loss < best[kind][0]:
+                best[kind] = (loss, p.theta.copy(), list(p.unknowns), edit)
             self.result.start.pop()
-        _, p.theta, p.unknowns, edit = best
+        ranked = sorted(best.values(), key=lambda b: b[0])
+        finalists = ranked[:1] + [b for b in ranked[1:FINALISTS]
+                                  if b[0] <= FINALIST_RATIO * ranked[0][0]]
+        ends = []
+        for _, theta, unknowns, edit in finalists:
+            p.theta, p.unknowns = theta.copy(), list(unknowns)
+            self._valid = (p.theta.copy(), list(p.unknowns))
+            self.result.start.append(edit)
+            for stage in range(1, len(self.stages)):
+                self._stage(k, stage)
+            # Kinds are told apart at the finest stage, by the score (a blurred loss after
+            # the first stage took a scale for a turn: BENCHMARKS.md).
+            score = r.score(p) if len(finalists) > 1 else 0.0
+            ends.append((score, p.theta.copy(), list(p.unknowns), edit))
+            self.result.start.pop()
+        self.finalists = [{"kind": e[2][-1].kind, "score": e[0]} for e in ends]
+        _, p.theta, p.unknowns, edit = min(ends, key=lambda e: e[0] if np.isfinite(e[0])
+                                           else math.inf)
         self.result.start.append(edit)
-        for stage in range(1, len(self.stages)):
-            self._stage(k, stage)
         return kept
 
     def _from_neutral(self, k: int, kept, images, loss):
@@ -629,7 +660,7 @@ class _Solve:
             firsts += [s for s in scored if s[1] == kind][:1]
         firsts.sort(key=lambda s: s[0])
         rest = [s for s in scored if s not in firsts]
-        return [s[2] for s in (firsts + rest)[:self.starts]]
+        return [s[2] for s in firsts + rest[:max(0, self.starts - len(firsts))]]
 
     def _polish(self) -> list[np.ndarray]:
         """Levenberg-Marquardt on the unblurred loss, from where the descent ended.
