@@ -119,6 +119,7 @@ CASES = [
     ("kinds unknown", "not solvable", GOOD, {"kinds": ("bogus",)}),
     ("kinds empty", "at least one", GOOD, {"kinds": ()}),
     ("kinds a number", "kinds", GOOD, {"kinds": 3}),
+    ("kinds not names", "not solvable", GOOD, {"kinds": ([1],)}),
     ("iterations None", "iterations", GOOD, {"iterations": None}),
     ("iterations 0", "iterations", GOOD, {"iterations": 0}),
     ("iterations a string", "iterations", GOOD, {"iterations": "10"}),
@@ -259,3 +260,25 @@ def test_a_black_target_is_solved_not_a_crash(world):
     finally:
         while len(s.edits) > before:
             s.undo()
+
+
+@pytest.mark.parametrize("scale", [1.0, 255.0], ids=["the render itself", "255x too bright"])
+def test_a_solve_that_keeps_no_edit_ends_with_none_pushed(world, scale):
+    """``edits=None`` where no edit removes enough of the difference (the target is what the
+    render shows, or far brighter than any edit can make it): the solve ends with no edit
+    and says so, pushes nothing (its polish once raised a bare ValueError with no edit)."""
+    s, cam, image, before = world
+    res = inv.solve(s, [inv.Target(image * scale, cam)], iterations=2, progress=False)
+    assert res.edits == [] and s.edit_count == 0
+    assert not any(t["kept"] for t in res.tried)
+    assert res.notes and np.isfinite(res.score)
+    if scale == 1.0:  # nothing to do: said so
+        assert not res.tried and "already matches" in res.notes[0]
+    assert np.array_equal(s.render(spp=2, sensor=cam), before)
+
+
+def test_a_kind_named_twice_is_solved_once():
+    from mi_shadeedit.inverse.solver import _kinds
+
+    assert _kinds(("drag", "scale", "drag")) == ("drag", "scale")
+    assert _kinds("rotate") == ("rotate",)

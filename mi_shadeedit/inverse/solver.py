@@ -280,9 +280,9 @@ def _kinds(value) -> tuple[str, ...]:
     if not value:
         raise ShadeEditError("kinds must name at least one edit kind")
     for k in value:
-        if k not in SOLVABLE:
+        if not isinstance(k, str) or k not in SOLVABLE:
             raise ShadeEditError(f"kinds: {k!r} is not solvable; choose from {sorted(SOLVABLE)}")
-    return value
+    return tuple(dict.fromkeys(value))  # each kind once (a repeat would only cost time)
 
 
 def _start(value, editable) -> list[Edit]:
@@ -356,8 +356,8 @@ def solve(
         (see :data:`MIN_GAIN`, :data:`MAX_AUTO`).
     kinds
         The edit kinds a new edit may be (``"drag"``, ``"scale"``, ``"rotate"``: any
-        registered in :data:`~.unknowns.SOLVABLE`); each added edit is the kind that
-        matches best.
+        registered in :data:`~.unknowns.SOLVABLE`; one named twice counts once); each
+        added edit is the kind that matches best.
     iterations
         Gradient steps per added edit, split evenly over the blur stages.
     spp
@@ -436,7 +436,8 @@ def solve(
     result = _descents(session, editable, renderer, stages, iterations, starts,
                        learning_rate, progress, polish, count, kinds, start)
     final = [e for e in result.edits]
-    if not (all(np.isfinite(result.history)) and result.history):
+    # (No history: every view matched before any edit, edits=None.)
+    if not all(np.isfinite(result.history)) or not (result.history or not result.tried):
         raise ShadeEditError("the solve did not reach a finite loss; nothing was pushed")
     if push:
         for e in final:
@@ -537,7 +538,8 @@ class _Solve:
                 images = r.render_all(p)
                 if r.losses(images, 0.0) > added[0]:
                     _, images, p.theta, p.unknowns = added
-            if self.polish and all(v.kind == "image" for v in r.views):
+            # (None kept: with edits=None an edit that removed too little is dropped.)
+            if self.polish and p.count and all(v.kind == "image" for v in r.views):
                 images = self._polish()
             self.result.score = r.score(p)
             self.result.edits = [self.editable.snap(e) for e in p.edits()]
@@ -547,6 +549,9 @@ class _Solve:
                            else np.broadcast_to(v.value, b.shape).copy(), b, a)
                 for v, b, a in zip(r.views, before, images, strict=True)]
             self.result.notes = notes(self.result.views)
+            if not self.result.tried:
+                self.result.notes.insert(0, f"every view already matches to {GOOD_ENOUGH_DB:g}"
+                                            " dB: no edit was added")
         finally:
             for f, value in saved:
                 dr.set_flag(f, value)
