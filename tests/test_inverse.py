@@ -386,8 +386,7 @@ def test_with_several_kinds_each_kind_descends_and_the_one_that_scores_best_is_k
     """An added edit's best start of each kind descends every stage, and the one that scores
     best stays (a blurred loss after the first stage tells a scale from a turn badly). With
     one start a kind, each kind's descent is that kind's own solve: per step size, the
-    solve's score is the lowest of theirs, and its edit is that kind. (To 1%: a kind's
-    descent after another's ended 0.25% off its own solve's, measured; not bit for bit.)"""
+    solve's score is the lowest of theirs, and its edit is that kind."""
     from mi_shadeedit.inverse import solver
 
     s = _session()
@@ -413,7 +412,8 @@ def test_with_several_kinds_each_kind_descends_and_the_one_that_scores_best_is_k
         assert both.descents[i]["step"] == step
         low, high = sorted(scores.values())
         assert low < 0.95 * high  # the kinds are told apart (else the case shows nothing)
-        assert both.descents[i]["score"] == pytest.approx(low, rel=1e-2)
+        # (Dr.Jit's parallel sums make a solve reproducible to about 1e-5.)
+        assert both.descents[i]["score"] == pytest.approx(low, rel=1e-3)
     kept = next(i for i, d in enumerate(both.descents) if d["kept"])
     winner = min(alone, key=lambda k: alone[k].descents[kept]["score"])
     assert [e.type for e in both.edits] == [winner]
