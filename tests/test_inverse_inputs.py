@@ -274,6 +274,22 @@ def test_a_solve_that_keeps_no_edit_ends_with_none_pushed(world, scale):
     assert res.notes and np.isfinite(res.score)
     if scale == 1.0:  # nothing to do: said so
         assert not res.tried and "already matches" in res.notes[0]
+    else:  # an edit tried and dropped: said why
+        assert res.tried and "no edit was added" in res.notes[0], res.notes
+
+
+def test_a_solve_that_drops_its_edit_says_why(world):
+    """The target at another sample count than the solve's own (a user's 16 spp render):
+    the solve's 2 spp render does not match it to 50 dB, so a drag is tried; it removes
+    almost nothing and is dropped, and the notes say so first (they said "100% of the
+    difference is left" alone)."""
+    s, cam, _, before = world
+    target = s.render(spp=16, sensor=cam)
+    res = inv.solve(s, [inv.Target(target, cam)], iterations=2, progress=False)
+    assert res.edits == [] and s.edit_count == 0 and res.tried
+    assert res.notes[0].startswith("no edit was added: the best drag"), res.notes
+    assert [f["score"] for f in res.tried[0]["finalists"]] == [None]
+    assert np.array_equal(s.render(spp=2, sensor=cam), before)
     assert np.array_equal(s.render(spp=2, sensor=cam), before)
 
 

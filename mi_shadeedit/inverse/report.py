@@ -70,7 +70,8 @@ class Result:
     tried
         Every edit the solve tried to add: ``kind``, loss ``before`` and ``after``, ``kept``
         or not, and its ``finalists``: each kind that descended every stage and its
-        ``score`` (0 where it was the only one).
+        ``score`` (the unblurred loss at :data:`~.solver.SCORE_SPP` that chose among them;
+        None where there was one).
     views
         Per target, the wanted look and the renders before and after (:class:`ViewReport`).
     notes

@@ -551,7 +551,15 @@ class _Solve:
             self.result.notes = notes(self.result.views)
             if not self.result.tried:
                 self.result.notes.insert(0, f"every view already matches to {GOOD_ENOUGH_DB:g}"
-                                            " dB: no edit was added")
+                                            f" dB at {r.spp} spp: no edit was added")
+            elif not self.result.edits:
+                t = self.result.tried[-1]
+                gain = 1 - t["after"] / t["before"] if t["before"] > 0 else 0.0
+                did = (f"removed only {gain:.1%} of the difference" if gain > 0
+                       else "did not lower the difference")
+                self.result.notes.insert(0, f"no edit was added: the best {t['kind']} {did}"
+                                            f" (edits=None adds one that removes"
+                                            f" {MIN_GAIN:.0%}; edits=1 forces one)")
         finally:
             for f, value in saved:
                 dr.set_flag(f, value)
@@ -608,12 +616,12 @@ class _Solve:
                 self._stage(k, stage)
             # Kinds are told apart at the finest stage, by the score (a blurred loss after
             # the first stage took a scale for a turn: BENCHMARKS.md).
-            score = r.score(p) if len(finalists) > 1 else 0.0
+            score = r.score(p) if len(finalists) > 1 else None  # None: not needed
             ends.append((score, p.theta.copy(), list(p.unknowns), edit))
             self.result.start.pop()
         self.finalists = [{"kind": e[2][-1].kind, "score": e[0]} for e in ends]
-        _, p.theta, p.unknowns, edit = min(ends, key=lambda e: e[0] if np.isfinite(e[0])
-                                           else math.inf)
+        _, p.theta, p.unknowns, edit = min(
+            ends, key=lambda e: e[0] if e[0] is not None and np.isfinite(e[0]) else math.inf)
         self.result.start.append(edit)
         return kept
 
