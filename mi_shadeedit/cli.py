@@ -571,7 +571,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(_join_signed_values(argv))
     if command:
-        _interrupts(signal.default_int_handler)
+        from .errors import sigint_handler
+
+        _interrupts(sigint_handler)
     status = _run(args)
     if command:
         _interrupts(signal.SIG_IGN)  # done: what was written stays written

@@ -5,6 +5,25 @@ class ShadeEditError(ValueError):
     """A user-facing error: its message is one line that says what is wrong and how to fix it."""
 
 
+#: Set by :func:`sigint_handler`. Mitsuba runs Python plugins from C++ while it loads a
+#: scene, and a KeyboardInterrupt raised in one came back as a load error naming it, or not
+#: at all (a Ctrl-C lost: the command ran to its end); long work checks this as well.
+_interrupted = False
+
+
+def sigint_handler(signum, frame):
+    """The ``shadeedit`` command's SIGINT handler: Python's own, and a note that it ran."""
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
+def check_interrupted() -> None:
+    """Raise KeyboardInterrupt if :func:`sigint_handler` ran (whatever swallowed it)."""
+    if _interrupted:
+        raise KeyboardInterrupt
+
+
 def checked_calls(cls):
     """Class decorator: calling the constructor or a public method with arguments it does
     not take (an unknown keyword, one missing, too many) raises a :class:`ShadeEditError`

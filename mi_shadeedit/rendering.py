@@ -24,6 +24,7 @@ import time
 import mitsuba as mi
 import numpy as np
 
+from .errors import check_interrupted
 from .values import MAX_SPP, number
 
 #: Most samples (pixels x spp) of one pass after the first: about 0.5 s of path tracing here.
@@ -136,6 +137,7 @@ def render_passes(scene, sensor, spp: int, seed: int = 0, progress: bool = False
     total, done, ok = None, 0, False
     try:
         for n in pass_sizes(spp, _pixels(sensor)):
+            check_interrupted()  # a Ctrl-C that native code swallowed
             t0 = time.perf_counter()
             image = np.array(mi.render(scene, sensor=sensor, spp=n, seed=pass_seed(seed, done),
                                        integrator=integrator))

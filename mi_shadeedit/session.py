@@ -25,7 +25,7 @@ from .editable import EditableMesh, EditableShape, EditableSphere
 from .edits import Drag, EditFile, Edits
 from .edits.evaluate import MODES
 from .edits.keys import Keys
-from .errors import ShadeEditError, checked_calls
+from .errors import ShadeEditError, check_interrupted, checked_calls
 from .keyframes import KeyTable
 from .loading import load_dict, load_scene
 from .picking import cast, nearest_on_screen
@@ -171,8 +171,10 @@ class Session:
         except ShadeEditError:
             raise
         except Exception as e:  # Mitsuba reports every load problem as RuntimeError
+            check_interrupted()  # a Ctrl-C inside a plugin Mitsuba ran: not a load error
             raise ShadeEditError(f"cannot load scene {_shown(path)}:"
                                  f" {_load_message(e, path, scene_params)}") from None
+        check_interrupted()
         self.scene = loaded.scene
         self.shapes: dict[str, EditableShape] = {}
         self.unsupported: dict[str, str] = {}  # shadeedit shapes that cannot take edits

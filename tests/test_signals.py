@@ -406,3 +406,29 @@ def test_pass_sizes(spp, pixels):
     assert all(n * pixels <= max(rendering.PASS_SAMPLES, pixels) for n in sizes)
     body = sizes[1:-1]
     assert all(n == body[0] and n & (n - 1) == 0 for n in body)  # equal powers of two
+
+
+def test_a_ctrl_c_that_native_code_swallowed_still_stops_the_command(monkeypatch):
+    """Mitsuba runs Python plugins from C++ while it loads a scene: a KeyboardInterrupt the
+    command's handler raised in one came back as "failed to instantiate bsdf plugin ...:
+    KeyboardInterrupt" (status 2), or was lost and the render ran to its end (status 0;
+    both seen in fresh-clone CI runs of test_ctrl_c_while_starting_is_one_line). The handler
+    notes that it ran: the load and each render pass raise KeyboardInterrupt after it."""
+    from conftest import SPHERE_XML
+
+    import mi_shadeedit as se
+    from mi_shadeedit import errors
+    from mi_shadeedit.rendering import render_passes
+
+    monkeypatch.setattr(errors, "_interrupted", False)
+    s = se.Session(SPHERE_XML, width=8, height=8)
+    try:
+        errors.sigint_handler(signal.SIGINT, None)
+    except KeyboardInterrupt:
+        pass  # what the native code did with it
+    with pytest.raises(KeyboardInterrupt):
+        se.Session(SPHERE_XML, width=8, height=8)
+    with pytest.raises(KeyboardInterrupt):
+        render_passes(s.scene, s.sensor, spp=4)
+    monkeypatch.setattr(errors, "_interrupted", False)
+    assert np.isfinite(np.asarray(render_passes(s.scene, s.sensor, spp=4))).all()
