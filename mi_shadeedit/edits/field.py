@@ -141,6 +141,8 @@ class LookupField:
     #: its newest move), are kept whole; the others as the rows where they differ from one
     #: of those (:class:`_Delta`), made whole again, bit for bit, when asked for.
     WHOLE_STATES = 2
+    #: ... and how many while a state is made from the newest (its base, when it is kept).
+    WHOLE_WHILE_EXTENDING = 1
 
     def __init__(self, surface: Surface, rest: SurfacePoints, rest_normals: np.ndarray,
                  faces: np.ndarray):
@@ -191,6 +193,9 @@ class LookupField:
             for k in range(start + 1, len(drags) + 1):
                 if not base.exact:
                     base = self._add_lattices(base)
+                # Only the base whole while its copy is made: otherwise the peak holds one
+                # whole state more than are kept (48 MB at 1e6 vertices).
+                self._compact(0 if base.key == () else self.WHOLE_WHILE_EXTENDING)
                 last = k == len(drags)
                 base = self._extend(base, key if last else StackKey((mode, *drags[:k])),
                                     exact or not last)
@@ -453,11 +458,14 @@ class LookupField:
             self._forget(self._recent.pop(0))
         self._compact()
 
-    def _compact(self) -> None:
-        """Keep whole only the :data:`WHOLE_STATES` most recently used states."""
-        whole = {k for k in self._recent[-self.WHOLE_STATES:]
-                 if isinstance(self._cache.get(k), State)}
-        for key in self._recent[:-self.WHOLE_STATES]:
+    def _compact(self, whole_count: int | None = None) -> None:
+        """Keep whole only the :data:`WHOLE_STATES` (or ``whole_count``) most recently used
+        states."""
+        count = self.WHOLE_STATES if whole_count is None else min(whole_count,
+                                                                  self.WHOLE_STATES)
+        older = self._recent[:max(len(self._recent) - count, 0)]
+        whole = {k for k in self._recent[len(older):] if isinstance(self._cache.get(k), State)}
+        for key in older:
             entry = self._cache.get(key)
             if not isinstance(entry, State):
                 continue
