@@ -114,6 +114,14 @@ def seam_welded_normals(world: np.ndarray, faces: np.ndarray, normals: np.ndarra
     return out
 
 
+def _one_copy(values: np.ndarray, other: np.ndarray | None) -> np.ndarray:
+    """``other`` where it holds the same values (read-only from here on), else ``values``."""
+    if other is not None and np.array_equal(values, other):
+        other.flags.writeable = False
+        return other
+    return values
+
+
 def _transform(m: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ m[:3, :3].T + m[:3, 3]
 
@@ -226,7 +234,10 @@ class EditableMesh(EditableShape):
         self.key_normal = f"{prefix}{NORMAL_ATTRIBUTE}"
         self.key_position = f"{prefix}{POSITION_ATTRIBUTE}"
         self.key_edited = f"{prefix}{EDITED_ATTRIBUTE}"
-        world = np.array(params[f"{prefix}vertex_positions"], np.float64).reshape(-1, 3)
+        # World positions as Mitsuba holds them (float32; 12 MB at 1e6 vertices): float64
+        # where arithmetic needs them, which holds the same values.
+        world32 = np.array(params[f"{prefix}vertex_positions"], np.float32).reshape(-1, 3)
+        world = world32.astype(np.float64)
         self.faces = np.array(params[f"{prefix}faces"], np.int64).reshape(-1, 3)
         if f"{prefix}vertex_normals" in params and shape.has_vertex_normals():
             n_world = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
@@ -258,8 +269,11 @@ class EditableMesh(EditableShape):
                 self.rest_normals = _normalize(n_world @ self.to_world[:3, :3])
         # The attributes as added (the shape's own values): unmoved vertices keep them bit
         # for bit, so undoing every edit restores the unedited image exactly.
-        self._own_normal = np.array(params[self.key_normal], np.float32).reshape(-1, 3)
-        self._own_position = np.array(params[self.key_position], np.float32).reshape(-1, 3)
+        # (One copy of arrays that hold the same values: 12 MB each at 1e6 vertices.)
+        self._own_normal = _one_copy(
+            np.array(params[self.key_normal], np.float32).reshape(-1, 3), self.loaded_normals)
+        self._own_position = _one_copy(
+            np.array(params[self.key_position], np.float32).reshape(-1, 3), world32)
         self._field: LookupField | None = None
         self._written: tuple | None = None
         self._moved = np.zeros(len(self.rest), bool)  # vertices whose lookup is not X
@@ -276,11 +290,12 @@ class EditableMesh(EditableShape):
         self.record_base = 0
         #: Whether the lattice changed since the Session last built the material's tables.
         self.lattice_changed = False
-        self._world_positions = world
-        n_rest = None if n_world is None else n_world.astype(np.float32)
-        if n_rest is not None and np.array_equal(n_rest, self.loaded_normals):
-            n_rest = self.loaded_normals  # one copy of equal arrays (12 MB at 1e6 vertices)
-        self._rest_world = (world, n_rest)
+        #: World positions of the pose on show, as the material's tables are made from them
+        #: (float32 at rest: Mitsuba's own).
+        self._world_positions = self._own_position
+        n_rest = None if n_world is None else _one_copy(n_world.astype(np.float32),
+                                                        self.loaded_normals)
+        self._rest_world = (self._own_position, n_rest)
         self._face_moved = np.zeros(len(self.faces), bool)
         self._vertex_faces = None
         #: Whether another pose than the rest is on show (:meth:`show_pose`).
@@ -422,7 +437,7 @@ class EditableMesh(EditableShape):
 
         prefix = self.key_normal[: -len(NORMAL_ATTRIBUTE)]
         flat = normals is None
-        rest_world = self._rest_world[0]
+        rest_world = np.asarray(self._rest_world[0], np.float64)
         if flat:  # no per-pose normals to blend: the face normals of the pose
             from .geometry.mesh import area_weighted_normals
 

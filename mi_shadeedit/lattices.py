@@ -23,7 +23,7 @@ def records(lattice: Lattice, world: np.ndarray, faces: np.ndarray, to_world: np
     rec = np.zeros((k, LATTICE_RECORD))
     if k == 0:
         return rec, np.zeros((0, LATTICE_SAMPLE))
-    v = world[faces[lattice.faces]]  # (K, 3, 3) as Mitsuba holds them
+    v = np.asarray(world[faces[lattice.faces]], np.float64)  # (K, 3, 3) as Mitsuba holds them
     e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
     # Dual basis: b = G^T (p - v0) with G = E (E^T E)^-1.
     a11, a12, a22 = (np.einsum("ij,ij->i", x, y) for x, y in ((e1, e1), (e1, e2), (e2, e2)))

@@ -173,7 +173,7 @@ def test_stacks_kept_as_rows_come_back_bit_for_bit():
     surface = MeshSurface(p, f, n)
     rows = LookupField(surface, surface.vertex_points(), surface.normals, f)
     whole = LookupField(surface, surface.vertex_points(), surface.normals, f)
-    whole.WHOLE_STATES = whole.CACHED_STATES
+    whole.WHOLE_STATES = whole.WHOLE_WHILE_EXTENDING = whole.CACHED_STATES
     rng = np.random.default_rng(2)
     drags = []
     for _ in range(7):
@@ -197,6 +197,58 @@ def test_stacks_kept_as_rows_come_back_bit_for_bit():
         stored_as_rows += len(kept) - len([e for e in kept if isinstance(e, State)])
         lattice_parts += sum(getattr(e, "lattice_faces", None) is not None for e in kept)
     assert stored_as_rows > 0 and lattice_parts > 0
+
+
+def test_a_new_state_is_made_with_only_its_base_whole(monkeypatch):
+    # A state is 48 bytes a vertex: making one copies its base, so every other kept state
+    # must be rows by then (the peak of a long session at 1e6 vertices held one more).
+    from mi_shadeedit.edits.field import LookupField, State
+    from mi_shadeedit.geometry.generate import lumpy_sphere
+    from mi_shadeedit.geometry.mesh import MeshSurface
+
+    p, f, n = lumpy_sphere(2)
+    surface = MeshSurface(p, f, n)
+    field = LookupField(surface, surface.vertex_points(), surface.normals, f)
+    extend, seen = field._extend, []
+
+    def counting(base, key, exact):
+        whole = [k for k, e in field._cache.items() if k != () and isinstance(e, State)]
+        seen.append((whole, base.key))
+        return extend(base, key, exact)
+
+    monkeypatch.setattr(field, "_extend", counting)
+    rng = np.random.default_rng(4)
+    drags = []
+    for _ in range(5):
+        a = p[rng.integers(len(p))]
+        b = surface.project_np((a + rng.normal(scale=0.05, size=3))[None])[0]
+        drags.append(se.Drag(a, b, radius=0.3))
+        field.state(drags)
+    field.state(drags[:2])  # undo three: rebuilt from the longest kept
+    assert len(seen) >= 5
+    for whole, base in seen:
+        assert whole in ([], [base]), (whole, base)
+    assert any(whole for whole, _ in seen)
+
+
+def test_a_mesh_keeps_one_copy_of_its_equal_vertex_arrays():
+    # The world positions and normals as Mitsuba holds them, the attributes as added, and
+    # the rest pose are the same values: one array each (12 MB a copy at 1e6 vertices), and
+    # a drag and its undo leave them as they were.
+    s = se.Session(SPHERE_XML, width=16, height=16)
+    m = s.editable()
+    prefix = m.key_position[: -len("vertex_shadeedit_position")]
+    world = np.array(s.params[prefix + "vertex_positions"], np.float32).reshape(-1, 3)
+    assert m._own_position is m._rest_world[0] is m._world_positions
+    assert m._own_position.dtype == np.float32 and np.array_equal(m._own_position, world)
+    assert m._own_normal is m.loaded_normals is m._rest_world[1]
+    kept = m._own_position.copy(), m._own_normal.copy()
+    b = np.array([0.3, -1, 0.2])
+    s.drag((0, -1, 0), b / np.linalg.norm(b), radius=0.6)
+    s.render(spp=1)
+    s.undo()
+    s.render(spp=1)
+    assert np.array_equal(m._own_position, kept[0]) and np.array_equal(m._own_normal, kept[1])
 
 
 def _sphere_with_drags(count: int, seed: int):
