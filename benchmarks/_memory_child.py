@@ -2,8 +2,10 @@
 
 ``python -m benchmarks._memory_child SCENE.xml DRAGS SIZE`` prints one JSON object with the
 peak (and current) resident set size of this process at each stage: after the imports, after
-loading the scene, after the drags, after the render. A process of its own per measurement is
-the only way to get a peak that earlier work in the same process does not mask.
+loading the scene, after the drags, after the render. ``DRAGS`` -1: Mitsuba alone loads and
+renders the scene (a twin of it with Mitsuba's ``diffuse``: the floor any plugin stands
+on). A process of its own per measurement is the only way to get a peak that earlier work
+in the same process does not mask.
 
 The peak is ``VmHWM`` of /proc/self/status (Linux), the high-water mark of this process image.
 ``ru_maxrss`` is reported too but is not used: Linux carries the forking parent's high-water
@@ -47,8 +49,38 @@ def stage(peaks: dict, current: dict, name: str) -> None:
     current[name] = _status_mib("VmRSS")
 
 
+def plain(scene: str, size: int) -> None:
+    """Mitsuba alone (no Session, no shadeedit plugin): load ``scene`` and render it once.
+
+    (Run as ``python -m benchmarks._memory_child``, the package has imported first and
+    pointed Dr.Jit at a working libLLVM.)
+    """
+    import drjit as dr
+    import mitsuba as mi
+
+    mi.set_variant("llvm_ad_rgb")
+    peak: dict[str, float] = {}
+    rss: dict[str, float | None] = {}
+    stage(peak, rss, "imports")
+    start = time.perf_counter()
+    loaded_scene = mi.load_file(scene, width=size, height=size)
+    loaded = time.perf_counter()
+    stage(peak, rss, "loaded")
+    dr.eval(mi.render(loaded_scene, spp=1))
+    done = time.perf_counter()
+    stage(peak, rss, "rendered")
+    print(json.dumps({
+        "drags": 0, "peak_mib": peak_mib(), "ru_maxrss_mib": maxrss_mib(),
+        "peak_mib_after": peak, "rss_mib_after": rss,
+        "load_s": loaded - start, "edit_s": 0.0, "render_s": done - loaded,
+    }))
+
+
 def main(argv: list[str]) -> None:
     scene, drags, size = argv[0], int(argv[1]), int(argv[2])
+    if drags < 0:
+        plain(scene, size)
+        return
     import benchmarks  # noqa: F401  (steers drjit to a working libLLVM first)
     from mi_shadeedit import Session, register
 

@@ -36,7 +36,10 @@ def measure(scene: Path, drags: int, size: int) -> dict:
 
 @benchmark(NAME, order=50)
 def run(cfg: Config) -> Iterator[Row]:
-    """peak RSS editing a 1e6-vertex mesh with 64 drags (own process); baseline: unedited.
+    """peak RSS editing a 1e6-vertex mesh with 64 drags, vs Mitsuba alone with diffuse.
+
+    Each measurement is a process of its own. The baseline renders the same mesh with
+    Mitsuba's ``diffuse`` and no shadeedit (the floor); the unedited Session is in the info.
 
     Two meshes: a UV sphere (edited as the sphere it samples: no charts) and the lumpy
     latitude-longitude grid of the mesh benchmarks (a mesh like any other: its topology and
@@ -58,32 +61,42 @@ def run(cfg: Config) -> Iterator[Row]:
         cases = (("UV sphere", sphere, drags), ("lumpy mesh", lumpy, max(drags // 4, 1)))
         for label, mesh, count in cases:
             scene = write_scene(tmp, f"big-{mesh.stem}.xml", mesh=mesh)
-            edited, plain = [], []
+            twin = write_scene(tmp, f"big-{mesh.stem}-diffuse.xml", mesh=mesh,
+                               bsdf={"type": "diffuse", "reflectance": "$kd"})
+            edited, plain, mitsuba = [], [], []
             for _ in range(repeats):
+                mitsuba.append(measure(twin, -1, size))
                 plain.append(measure(scene, 0, size))
                 edited.append(measure(scene, count, size))
-            yield _row(label, edited, plain, count, size, mesh)
+            yield _row(label, edited, plain, mitsuba, count, size, mesh)
 
 
-def _row(label: str, edited: list, plain: list, drags: int, size: int, mesh: Path) -> Row:
+def _row(label: str, edited: list, plain: list, mitsuba: list, drags: int, size: int,
+         mesh: Path) -> Row:
     rss = [r["peak_mib"] for r in edited]
     rss0 = [r["peak_mib"] for r in plain]
+    rss_mitsuba = [r["peak_mib"] for r in mitsuba]
     n = edited[0]["vertices"]
-    t, t0 = median(rss), median(rss0)
+    t, t0, t_mitsuba = median(rss), median(rss0), median(rss_mitsuba)
     return Row(
         NAME,
         f"{label}, {n:,} vertices, {drags} drags, render {size}x{size} 1 spp",
         "MiB",
         t,
         rss,
-        baseline="unedited render",
-        baseline_value=t0,
-        baseline_runs=rss0,
-        ratio=t / t0,
-        ratio_label="x unedited",
+        # Mitsuba alone with its ``diffuse`` on the same mesh: the floor no plugin goes under.
+        baseline="Mitsuba diffuse",
+        baseline_value=t_mitsuba,
+        baseline_runs=rss_mitsuba,
+        ratio=t / t_mitsuba,
+        ratio_label="x Mitsuba diffuse",
         target="state it",
         info={
+            "unedited_mib": t0,
+            "unedited_runs": rss0,
+            "x_unedited": t / t0,
             "extra_mib": t - t0,
+            "peak_mib_after_stage_mitsuba_diffuse": mitsuba[0]["peak_mib_after"],
             "peak_mib_after_stage": edited[0]["peak_mib_after"],
             "peak_mib_after_stage_unedited": plain[0]["peak_mib_after"],
             "rss_mib_after_stage": edited[0]["rss_mib_after"],
