@@ -35,6 +35,9 @@ from .evaluate import carry, lookup, may_move, place, warp
 from .lattice import Lattice, is_member, refine, sample_at
 from .weights import reach as kernel_reach
 
+#: Faces a bounded temporary covers at a time.
+BLOCK = 1 << 16
+
 __all__ = ["LookupField", "State", "changed_rows"]
 
 
@@ -149,15 +152,21 @@ class LookupField:
         self.surface = surface
         self.rest = rest
         self.faces = np.asarray(faces, np.int64)
-        corners = rest.p[self.faces]
-        #: Each triangle's longest edge (the lattices' jump rule).
-        self.edge = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
-                            for a, b in ((0, 1), (1, 2), (2, 0))], axis=0) if len(faces) \
-            else np.zeros(0)
-        self._max_edge = float(self.edge.max(initial=0.0))
+        # The longest edge, the lattices' jump rule, is made for the faces asked about (a
+        # stored one is 8 bytes a face: 16 MB at 1e6 vertices); here only its maximum.
+        self._max_edge = max((float(self.edge_of(np.arange(at, min(at + BLOCK, len(faces))))
+                                    .max(initial=0.0))
+                              for at in range(0, len(faces), BLOCK)), default=0.0)
         empty = State((), rest.p, np.asarray(rest_normals, np.float64), Lattice.empty())
         self._cache: dict[tuple, State | _Delta] = {(): empty}
         self._recent: list[tuple] = []  # cached stacks but the empty one, oldest use first
+
+    def edge_of(self, faces: np.ndarray) -> np.ndarray:
+        """The longest edge of each of the triangles ``faces`` (the lattices' jump rule)."""
+        corners = self.rest.p[self.faces[faces]]
+        return np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
+                       for a, b in ((0, 1), (1, 2), (2, 0))], axis=0) if len(faces) \
+            else np.zeros(0)
 
     # ------------------------------------------------------------ interface
     def evaluate(self, drags, mode: str = "sequential", exact: bool = True):
@@ -291,7 +300,7 @@ class LookupField:
             if len(fine):
                 face = points.face[fine]
                 p[fine], n[fine] = sample_at(lattice, face, points.bary[fine],
-                                             self.edge[face])
+                                             self.edge_of(face))
         return p, n
 
     def _extend(self, base: State, key: tuple, exact: bool) -> State:
@@ -346,7 +355,7 @@ class LookupField:
         private = np.zeros(len(all_faces), bool)
         if base.lattice is not None:
             private[base.lattice.faces] = True
-        fresh = refine(faces, state.p[corners], state.n[corners], evaluate, self.edge[faces],
+        fresh = refine(faces, state.p[corners], state.n[corners], evaluate, self.edge_of(faces),
                        surface.size, shared=(all_faces, private))
         lattice = Lattice.merge(base.lattice, fresh, drop=faces)
         exact = State(state.key, state.p, state.n, lattice, state.base_key, state.reached,
@@ -378,7 +387,7 @@ class LookupField:
             return out.p, surface.normal(out)
 
         corners = all_faces[faces]
-        lattice = refine(faces, p[corners], n[corners], evaluate, self.edge[faces],
+        lattice = refine(faces, p[corners], n[corners], evaluate, self.edge_of(faces),
                          surface.size)
         return State(key, p, n, lattice)
 
