@@ -18,7 +18,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .buffers import dr_float
+from .buffers import dr_table
 from .errors import ShadeEditError
 
 #: Mesh attributes holding, per vertex, the looked-up normal and position (world space).
@@ -210,12 +210,12 @@ def _define_class():
             ``records``: ``(K, LATTICE_RECORD)``; ``samples``: ``(S, LATTICE_SAMPLE)``. A
             triangle whose face flag is 2 + k reads record k.
             """
-            records = np.asarray(records, np.float32).reshape(-1, LATTICE_RECORD)
-            samples = np.asarray(samples, np.float32).reshape(-1, LATTICE_SAMPLE)
             # Never empty, and never all equal (Dr.Jit would make a constant of it).
             pad = np.arange(1, LATTICE_RECORD + 1, dtype=np.float32)[None]
-            self._records = dr_float(np.concatenate([records, pad]))
-            self._samples = dr_float(np.concatenate([samples, pad[:, :LATTICE_SAMPLE]]))
+            # The old tables go first: at a million samples each is 27 MB.
+            self._records = self._samples = None
+            self._records = dr_table(records, pad)
+            self._samples = dr_table(samples, pad[:, :LATTICE_SAMPLE])
 
         def _lattice_lookup(self, si, flag, active):
             """The looked-up world normal and position from the triangle's sample lattice.

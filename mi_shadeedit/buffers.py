@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ALIGN", "aligned", "dr_float", "dr_uint32"]
+__all__ = ["ALIGN", "aligned", "aligned_empty", "dr_float", "dr_table", "dr_uint32"]
 
 #: Bytes that Dr.Jit's widest CPU loads span (16 doubles): arrays aligned to it load alike.
 ALIGN = 128
@@ -22,12 +22,34 @@ ALIGN = 128
 
 def aligned(values: np.ndarray) -> np.ndarray:
     """A copy of ``values`` (contiguous) whose data starts at a multiple of :data:`ALIGN`."""
-    values = np.ascontiguousarray(values)
-    buffer = np.empty(values.nbytes + ALIGN, np.uint8)
-    start = (-buffer.ctypes.data) % ALIGN
-    out = buffer[start:start + values.nbytes].view(values.dtype).reshape(values.shape)
+    values = np.asarray(values)
+    out = aligned_empty(values.shape, values.dtype)
     out[...] = values
     return out
+
+
+def aligned_empty(shape: tuple[int, ...], dtype) -> np.ndarray:
+    """An uninitialised contiguous array whose data starts at a multiple of :data:`ALIGN`."""
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape)) * dtype.itemsize
+    buffer = np.empty(nbytes + ALIGN, np.uint8)
+    start = (-buffer.ctypes.data) % ALIGN
+    return buffer[start:start + nbytes].view(dtype).reshape(shape)
+
+
+def dr_table(rows: np.ndarray, last: np.ndarray):
+    """``mi.Float`` of the rows of ``rows`` and then ``last`` (one row), flattened float32.
+
+    Written straight into the aligned float32 copy Dr.Jit takes: a table of a million
+    float64 rows is not converted, padded and copied again on the way (three temporaries).
+    """
+    import mitsuba as mi
+
+    width = last.shape[-1]
+    out = aligned_empty((len(rows) + 1, width), np.float32)
+    out[:len(rows)] = np.reshape(rows, (-1, width))
+    out[len(rows):] = last
+    return mi.Float(out.reshape(-1))
 
 
 def dr_float(values):

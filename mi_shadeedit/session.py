@@ -307,8 +307,10 @@ class Session:
                     samples.append(smp)
                     base += len(rec)
                     m.lattice_changed = False
-                group[0].shape.bsdf().set_lattices(np.concatenate(records),
-                                                   np.concatenate(samples))
+                # (One mesh's tables as they are: a copy is 53 MB at a million samples.)
+                group[0].shape.bsdf().set_lattices(
+                    records[0] if len(records) == 1 else np.concatenate(records),
+                    samples[0] if len(samples) == 1 else np.concatenate(samples))
             for m in group:
                 self.params[m.key_edited] = dr_float(m.face_flags())
 
