@@ -451,6 +451,10 @@ class Session:
         start, end = _pixel(start, "start"), _pixel(end, "end")
         a = self.pick(*start, resolution=resolution, sensor=sensor)
         if a is None:
+            camera = self.camera(resolution) if sensor is None else _sensor(sensor)
+            w, h = (int(v) for v in camera.film().crop_size())
+            if not (0 <= start[0] <= w and 0 <= start[1] <= h):
+                raise ShadeEditError(f"pixel {tuple(start)} is outside the {w}x{h} image")
             raise ShadeEditError(f"pixel {tuple(start)} is not on an editable object")
         b = self.pick(*end, resolution=resolution, nearest=True, sensor=sensor, shape=a.shape)
         if b is None:

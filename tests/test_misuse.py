@@ -97,6 +97,8 @@ CASES = [
     ("drag_pixels end of 3 numbers", lambda s, d: s.drag_pixels((4, 4), (1, 2, 3)), "end"),
     ("drag_pixels(..., bogus=1)", lambda s, d: s.drag_pixels((4, 4), (5, 5), bogus=1),
      "bogus"),
+    ("drag_pixels start off the image", lambda s, d: s.drag_pixels((500, 500), (5, 5)),
+     "outside the"),
     ("apply an unknown shape", lambda s, d: s.apply("teapot"), "shape"),
     ("editable(3)", lambda s, d: s.editable(3), "shape"),
     # ------------------------------------------------------------ edit files
