@@ -292,10 +292,10 @@ class EditableMesh(EditableShape):
         self.lattice_changed = False
         #: World positions of the pose on show, as the material's tables are made from them
         #: (float32 at rest: Mitsuba's own).
-        self._world_positions = self._own_position
+        self._world_positions = world32  # the attributes' array itself where they are equal
         n_rest = None if n_world is None else _one_copy(n_world.astype(np.float32),
                                                         self.loaded_normals)
-        self._rest_world = (self._own_position, n_rest)
+        self._rest_world = (world32, n_rest)
         self._face_moved = np.zeros(len(self.faces), bool)
         self._vertex_faces = None
         #: Whether another pose than the rest is on show (:meth:`show_pose`).
