@@ -269,6 +269,53 @@ def test_charts_held_within_one_budget_and_made_again_the_same(monkeypatch):
     np.testing.assert_array_equal(again, before)
 
 
+def test_a_chart_that_falls_short_is_let_go_before_the_larger_one_is_built(monkeypatch):
+    """Where a chart does not reach far enough (on a latitude-longitude grid, paths along
+    edges run longer than distances in the chart), the larger one replaces it: neither the
+    surface nor the edit being placed holds the short one while the larger is built (at 1e6
+    vertices that was half the mesh's chart beside the build of one over more). The lookup
+    does not depend on what was kept before: a surface holding a short chart about the same
+    origin gives it bit for bit."""
+    import gc
+    import weakref
+
+    import mi_shadeedit.geometry.mesh as mesh_module
+    from mi_shadeedit.geometry.generate import _lump
+    from mi_shadeedit.geometry.uvsphere import uv_sphere
+
+    d, _, _, faces = uv_sphere((80, 40))
+    positions = d * (1.0 + 0.15 * _lump(d, 0))[:, None]
+
+    def setup():
+        surface = MeshSurface(positions, faces, name="lumpy grid")
+        a, b = surface.project_np([[0.3, 0.2, 1.0], [0.45, 0.3, 1.0]])
+        return surface, a, b
+
+    surface, a, b = setup()
+    points = _surface_points(surface, np.random.default_rng(2), 2000)
+    built, alive_while_building = [], []
+    original = mesh_module.build_chart
+
+    def build(*args, **kwargs):
+        gc.collect()
+        alive_while_building.append(sum(ref() is not None for ref in built))
+        chart = original(*args, **kwargs)
+        built.append(weakref.ref(chart))
+        return chart
+
+    monkeypatch.setattr(mesh_module, "build_chart", build)
+    looked = lookup([Drag(a, b, radius=0.45)], points, surface)
+    assert len(built) >= 2, "the case must make a chart that falls short"
+    assert alive_while_building == [0] * len(built)
+    assert surface.keeps_chart(place(Drag(a, b, radius=0.45), surface).chart)
+
+    fresh, a, b = setup()
+    lookup([Drag(a, b, radius=0.1)], points, fresh)  # keeps a short chart about A
+    again = lookup([Drag(a, b, radius=0.45)], points, fresh)
+    np.testing.assert_array_equal(again.p, looked.p)
+    np.testing.assert_array_equal(again.face, looked.face)
+
+
 def test_a_charts_graph_is_scipys_own_and_its_pointer_jumping_blockwise_the_same(monkeypatch):
     """The chart's edge graph written straight into CSR arrays is what scipy's COO
     conversion makes (the same arrays, so Dijkstra breaks ties alike), and pointer jumping

@@ -236,6 +236,9 @@ def place(edit: Edit, surface: Surface) -> Placed:
                     f" of {surface!r} that {np.round(edit.origin, 4).tolist()} is on (an edit"
                     " moves shading along the surface)")
             reach = 2 * reach
+            chart = None  # built without this one held, as below
+            surface.make_room_for_chart(edit.origin, edit.axis, reach)
+            _drop_unkept(memo, surface)
             continue
         placed = Placed(edit, chart, c, distance)
         if unbounded:
@@ -255,6 +258,11 @@ def place(edit: Edit, surface: Surface) -> Placed:
         if chart.radius >= need or np.isinf(chart.radius):
             break
         reach = max(2 * reach, CHART_MARGIN * need)
+        # The chart falls short: the larger one is built without this one held (here, by
+        # the surface or by placed edits that share its origin).
+        chart = placed = None
+        surface.make_room_for_chart(edit.origin, edit.axis, reach)
+        _drop_unkept(memo, surface)
     placed.prepare_taper(surface)
     memo[edit] = placed
     _evict(memo)

@@ -579,13 +579,19 @@ class MeshSurface(Surface):
         if not np.isfinite(at.p).all():
             raise self._error(f"a chart origin must be finite, got {list(key[0])}")
         topology = self.topology
+        self._charts.pop(key, None)  # too small: the new one replaces it, and is built without it
         self._make_room()
         limit = 1.25 * reach + 2 * topology.edge_length
         while True:
             chart = build_chart(topology, int(at.face[0]), at.bary[0], key[1], limit)
             if chart.radius >= reach or np.isinf(chart.radius):
                 break
-            limit = max(1.5 * limit, 1.25 * reach)
+            # Grow by how far short it fell (paths along a grid's edges run up to ~1.4x the
+            # distance in the chart), with 10% to spare: not a fixed 1.5x, which made charts
+            # of half a mesh where a third sufficed.
+            grow = 1.1 * reach / chart.radius if chart.radius > 0 else 4.0
+            limit = max(limit * min(max(grow, 1.15), 4.0), 1.25 * reach)
+            chart = None  # the larger one is built without this one held
         chart.key = key  # keeps_chart: one look-up
         self._charts[key] = chart
         self._charts.move_to_end(key)
@@ -604,7 +610,12 @@ class MeshSurface(Surface):
             held -= self._charts.popitem(last=False)[1].nbytes
 
     def make_room_for_chart(self, origin, axis=None, reach: float = np.inf) -> None:
-        if self._kept_chart(self._chart_key(origin, axis), reach) is None:
+        key = self._chart_key(origin, axis)
+        if self._kept_chart(key, reach) is None:
+            # A kept chart about this origin that does not reach far enough is replaced by
+            # the larger one: let it go before that is built (half a 1e6-vertex mesh's chart
+            # held beside the build of one over more).
+            self._charts.pop(key, None)
             self._make_room()
 
     def keeps_chart(self, chart) -> bool:
