@@ -53,7 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     for b in benches:
         t0 = time.perf_counter()
-        print(f"{b.name}: {b.description}", flush=True)
+        # The descriptions name the full sizes; a smoke run's rows name the tiny ones it used.
+        size = " [smoke: tiny sizes, as the rows say]" if cfg.smoke else ""
+        print(f"{b.name}: {b.description}{size}", flush=True)
         try:
             for row in b.fn(cfg):
                 if cfg.smoke and row.met is not None:
