@@ -120,6 +120,8 @@ def _place(pos, normals, parent, reached, source, corners, origin, root_axes):
     for at in range(0, len(kids), JUMP_BLOCK):  # its temporaries a block at a time
         part = kids[at:at + JUMP_BLOCK]
         rot[part] = rotation_matrices(n_p[at:at + JUMP_BLOCK], normals[part])
+    # The steps' makings are not needed below (~100 bytes a vertex beside the jumping's).
+    del p, is_corner, edge, n_p, tangent, full, flat
     # Pointer jumping: M_q = A_q M_j(q), S_q = S_j(q) + M_j(q)^T b_q, every vertex of a
     # round from the previous round's values (so the new ones are made before any is
     # written), a block at a time: whole-round temporaries are 300 MB at 1e6 vertices.

@@ -99,13 +99,15 @@ def angle_weighted_normals(positions: np.ndarray, faces: np.ndarray,
     return out
 
 
-def _ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """The concatenated index ranges ``start[i] .. start[i] + count[i] - 1``."""
+def _ranges(start: np.ndarray, count: np.ndarray, dtype=np.int64) -> np.ndarray:
+    """The concatenated index ranges ``start[i] .. start[i] + count[i] - 1`` (``dtype``:
+    one that holds every index)."""
     total = int(count.sum())
     if total == 0:
-        return np.zeros(0, np.int64)
-    offsets = np.repeat(start - np.cumsum(count) + count, count)
-    return offsets + np.arange(total)
+        return np.zeros(0, dtype)
+    offsets = np.repeat((start - np.cumsum(count) + count).astype(dtype), count)
+    offsets += np.arange(total, dtype=dtype)
+    return offsets
 
 
 class MeshTopology:
@@ -233,15 +235,22 @@ class MeshTopology:
     def subgraph(self, vertices: np.ndarray):
         """The edge graph among ``vertices`` (local indices), as COO arrays (row, col, length)."""
         g = self.graph
-        to_local = np.full(len(self.positions), -1, np.int64)
-        to_local[vertices] = np.arange(len(vertices))
+        # int32 where every index fits (the values are the same): at a chart over half of a
+        # 1e6-vertex mesh, int64 made these temporaries 170 MB, at the session's peak.
+        index = np.int32 if max(len(self.positions), g.nnz) < 2**31 else np.int64
+        to_local = np.full(len(self.positions), -1, index)
+        to_local[vertices] = np.arange(len(vertices), dtype=index)
         start = g.indptr[vertices]
         count = g.indptr[vertices + 1] - start
-        at = _ranges(start, count)
-        row = np.repeat(np.arange(len(vertices)), count)
+        at = _ranges(start, count, index)
         col = to_local[g.indices[at]]
+        data = g.data[at]
+        del at, to_local
+        row = np.repeat(np.arange(len(vertices), dtype=index), count)
         keep = col >= 0
-        return row[keep], col[keep], g.data[at][keep]
+        if keep.all():  # no edge leaves the set
+            return row, col, data
+        return row[keep], col[keep], data[keep]
 
     def __len__(self) -> int:
         return len(self.positions)
