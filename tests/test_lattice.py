@@ -105,3 +105,29 @@ def test_a_point_a_rounding_past_a_faces_far_edge_reads_only_that_faces_samples(
         want = on_edge @ corners + (5.0 if face == 3 else 0.0)
         np.testing.assert_allclose(got_p, want, atol=1e-9)
         np.testing.assert_allclose(got_n, np.tile([0.0, 0, 1], (len(t), 1)), atol=1e-12)
+
+
+def test_lattices_checked_a_chunk_of_faces_at_a_time_are_those_checked_at_once(monkeypatch):
+    """The interpolation error is taken a chunk of faces at a time (its temporaries were
+    225 MB at a 1e6-vertex mesh's peak): the lattices are the same, bit for bit, with chunks
+    of a few faces and with all of a block's faces at once."""
+    import mi_shadeedit as se
+    from mi_shadeedit.edits import lattice as lattice_module
+    from mi_shadeedit.edits.field import LookupField
+    from mi_shadeedit.geometry.generate import lumpy_sphere
+    from mi_shadeedit.geometry.mesh import MeshSurface
+
+    p, f, n = lumpy_sphere(3)
+    surface = MeshSurface(p, f, n)
+    a = surface.project_np(p[:1])[0]
+    b = surface.project_np((a + np.array([0.12, -0.05, 0.04]))[None])[0]
+    drag = se.Drag(a, b, radius=0.5)
+    made = []
+    for chunk in (1 << 40, 40):  # at once; a few faces a chunk (at R = 4, 46 test points)
+        monkeypatch.setattr(lattice_module, "CHUNK", chunk)
+        field = LookupField(surface, surface.vertex_points(), surface.normals, f)
+        made.append(field.state([drag]).lattice)
+    once, chunked = made
+    assert (once.res >= 4).any(), "the case must refine past R = 2"
+    for name in ("faces", "res", "offset", "p", "n", "checked"):
+        assert np.array_equal(getattr(once, name), getattr(chunked, name)), name

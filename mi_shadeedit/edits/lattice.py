@@ -423,10 +423,18 @@ def interpolation_error(faces, res, p, n, tp, tn, edge, tol_p) -> np.ndarray:
     exact values at the test points, in tolerances (see :func:`refine`)."""
     if res == 1:
         return _corner_error(p, n, tp, tn, edge, tol_p)
-    ip, inn = interpolate(res, p, n, _test_bary(res), edge)
-    cos = np.clip(np.sum(tn * inn, -1), -1.0, 1.0)
-    return np.maximum(np.arccos(cos) / NORMAL_TOLERANCE,
-                      np.linalg.norm(tp - ip, axis=-1) / tol_p).max(axis=1)
+    test = _test_bary(res)
+    # A chunk of faces at a time: interpolate's temporaries are (faces, test points, 3
+    # corners, 3) arrays, ~225 MB for a block of faces at R = 8 and 16 on a big edit.
+    step = max(1, CHUNK // len(test))
+    out = np.empty(len(p))
+    for at in range(0, len(p), step):
+        part = slice(at, at + step)
+        ip, inn = interpolate(res, p[part], n[part], test, edge[part])
+        cos = np.clip(np.sum(tn[part] * inn, -1), -1.0, 1.0)
+        out[part] = np.maximum(np.arccos(cos) / NORMAL_TOLERANCE,
+                               np.linalg.norm(tp[part] - ip, axis=-1) / tol_p).max(axis=1)
+    return out
 
 
 def _corner_error(p, n, tp, tn, edge, tol_p) -> np.ndarray:

@@ -279,8 +279,10 @@ class MeshSurface(Surface):
     default_distance = "surface"
     can_fold = True
     #: Memory the kept charts (one per edit origin, most recently used first) may hold:
-    #: dozens of small charts on a mesh of 1e5 vertices, a few at 1e6. One is always kept.
-    CHART_BUDGET = 256 * 2**20
+    #: several charts of broad edits on a mesh of 1e5 vertices (~10 MB each), one at 1e6
+    #: (~80 MB: room is made before the next is built). One is always kept. (256 MB held
+    #: three charts at 1e6, 200 MB of the peak of 16 broad drags there.)
+    CHART_BUDGET = 96 * 2**20
 
     def __init__(
         self,
