@@ -668,17 +668,18 @@ class Session:
 
 
 def _load_message(e: Exception, path: Path, params: dict | None = None) -> str:
-    """Mitsuba's load error in a user's words: the file named once, -D typos said plainly."""
+    """Mitsuba's load error in a user's words: the file named once, typos in scene parameters
+    (``-D`` on the command line, keywords in Python) said plainly, as ``name=value``."""
     message = mitsuba_message(e)
     message = re.sub(r"Error while loading \S+ \((line \d+, col \d+)\):", r"\1:", message)
     message = message.replace(str(path.resolve()), path.name)
-    # A value given with -D that Mitsuba cannot read: name the -D, not only the scene's line.
+    # A value Mitsuba cannot read: name the parameter, not only the scene's line.
     for k, v in (params or {}).items():
         if "parse" in message and f'"{v}"' in message:
-            return f"-D {k}={v} is not a valid value: {message}"
+            return f"the scene parameter {k}={v} is not a valid value: {message}"
     unused = re.findall(r"\$(\w+)=(\S*)", message) if "unused parameters" in message else []
     if unused:
-        names = ", ".join(f"-D {k}={v}" for k, v in unused)
+        names = ", ".join(f"{k}={v}" for k, v in unused)
         known = _defaults_of(path)
         if not known:
             return f"the scene has no <default> parameter for {names}"

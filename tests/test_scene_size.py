@@ -61,7 +61,7 @@ def test_a_scene_with_one_default(tmp_path):
 
 
 def test_other_unknown_parameters_are_still_refused(plain_scene):
-    with pytest.raises(se.ShadeEditError, match="no <default> parameter for -D ks=0.5"):
+    with pytest.raises(se.ShadeEditError, match="no <default> parameter for ks=0.5"):
         se.Session(plain_scene, width=16, ks=0.5)
 
 
