@@ -14,6 +14,9 @@ import numpy as np
 from .bsdf import LATTICE_RECORD, LATTICE_SAMPLE
 from .edits.lattice import Lattice, jump_threshold
 
+#: Samples converted together (bounded temporaries at any size).
+BLOCK = 1 << 16
+
 
 def records(lattice: Lattice, world: np.ndarray, faces: np.ndarray, to_world: np.ndarray,
             normal_to_world: np.ndarray, first_sample: int):
@@ -22,7 +25,7 @@ def records(lattice: Lattice, world: np.ndarray, faces: np.ndarray, to_world: np
     k = len(lattice)
     rec = np.zeros((k, LATTICE_RECORD))
     if k == 0:
-        return rec, np.zeros((0, LATTICE_SAMPLE))
+        return rec, np.zeros((0, LATTICE_SAMPLE), np.float32)
     v = np.asarray(world[faces[lattice.faces]], np.float64)  # (K, 3, 3) as Mitsuba holds them
     e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
     # Dual basis: b = G^T (p - v0) with G = E (E^T E)^-1.
@@ -37,8 +40,14 @@ def records(lattice: Lattice, world: np.ndarray, faces: np.ndarray, to_world: np
     rec[:, 1] = first_sample + lattice.offset
     rec[:, 2] = jump_threshold(edge, lattice.res)
     rec[:, 3:6], rec[:, 6:9], rec[:, 9:12] = v[:, 0], g1, g2
-    p_world = lattice.p @ to_world[:3, :3].T + to_world[:3, 3]
-    n_world = lattice.n @ normal_to_world
-    length = np.linalg.norm(n_world, axis=1, keepdims=True)
-    n_world = n_world / np.where(length > 0, length, 1)
-    return rec, np.concatenate([n_world, p_world], 1)
+    # The samples in float32, as the table holds them (the same rounding), a block at a
+    # time: whole-lattice float64 temporaries were ~100 MB at two million samples, at the
+    # session's peak.
+    samples = np.empty((len(lattice.p), LATTICE_SAMPLE), np.float32)
+    for at in range(0, len(samples), BLOCK):
+        part = slice(at, at + BLOCK)
+        samples[part, 3:] = lattice.p[part] @ to_world[:3, :3].T + to_world[:3, 3]
+        n_world = lattice.n[part] @ normal_to_world
+        length = np.linalg.norm(n_world, axis=1, keepdims=True)
+        samples[part, :3] = n_world / np.where(length > 0, length, 1)
+    return rec, samples

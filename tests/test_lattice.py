@@ -131,3 +131,25 @@ def test_lattices_checked_a_chunk_of_faces_at_a_time_are_those_checked_at_once(m
     assert (once.res >= 4).any(), "the case must refine past R = 2"
     for name in ("faces", "res", "offset", "p", "n", "checked"):
         assert np.array_equal(getattr(once, name), getattr(chunked, name)), name
+
+
+def test_the_material_tables_samples_are_the_world_lattice_rounded_once_to_float32(monkeypatch):
+    """The samples go to the material in float32, a block at a time: each is the world-space
+    sample computed whole in float64 (normal then position, the normal unit), rounded once,
+    as the table always held them."""
+    from mi_shadeedit import lattices
+
+    rng = np.random.default_rng(4)
+    lat = _lattice(rng, rng.choice(50, 20, replace=False))
+    world = rng.normal(size=(60, 3)).astype(np.float32)
+    faces = rng.integers(0, 60, (50, 3))
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = rng.normal(size=(3, 3)), rng.normal(size=3)
+    n_to_world = np.linalg.inv(m[:3, :3])
+    monkeypatch.setattr(lattices, "BLOCK", 7)  # many blocks, the last a partial one
+    _, samples = lattices.records(lat, world, faces, m, n_to_world, 0)
+    n = lat.n @ n_to_world
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    whole = np.concatenate([n, lat.p @ m[:3, :3].T + m[:3, 3]], 1)
+    assert samples.dtype == np.float32 and len(samples) % 7
+    np.testing.assert_array_equal(samples, whole.astype(np.float32))
