@@ -114,26 +114,6 @@ def _size(text: str) -> int:
 
 
 # -------------------------------------------------------------------- output
-def _check_lights(session) -> None:
-    """Refuse lights Mitsuba would silently turn off (a zero or non-finite direction)."""
-    import numpy as np
-
-    scene = getattr(session, "scene", None)
-    if scene is None:
-        return
-    for i, emitter in enumerate(scene.emitters()):
-        try:
-            m = np.array(emitter.world_transform().matrix, dtype=np.float64)
-        except (AttributeError, RuntimeError, TypeError):
-            continue
-        if not np.isfinite(m).all():
-            name = emitter.id() or f"light {i}"
-            raise ShadeEditError(
-                f"{name} has a zero or non-finite direction/transform (e.g. -D light=0,0,0);"
-                " nothing was rendered"
-            )
-
-
 def _check_not_black(session, image, background) -> None:
     """A render with lights that is black everywhere is a broken scene, not a picture."""
     scene = getattr(session, "scene", None)
@@ -196,7 +176,6 @@ def cmd_render(args) -> None:
         session.load_edits(edits)
     if args.resolution is None and hasattr(session, "resolution"):
         check_resolution(*session.resolution)
-    _check_lights(session)
     with _quiet_mitsuba():
         image = session.render(spp=_spp_for(session, args.spp), resolution=args.resolution,
                                seed=args.seed, progress=True, background=args.background)

@@ -27,6 +27,7 @@ from .edits.evaluate import MODES
 from .edits.keys import Keys
 from .errors import ShadeEditError, check_interrupted, checked_calls
 from .keyframes import KeyTable
+from .lights import check_lights
 from .loading import load_dict, load_scene
 from .picking import cast, nearest_on_screen
 from .threads import limit_blas
@@ -175,6 +176,7 @@ class Session:
             raise ShadeEditError(f"cannot load scene {_shown(path)}:"
                                  f" {_load_message(e, path, scene_params)}") from None
         check_interrupted()
+        check_lights(loaded.scene)
         self.scene = loaded.scene
         self.shapes: dict[str, EditableShape] = {}
         self.unsupported: dict[str, str] = {}  # shadeedit shapes that cannot take edits

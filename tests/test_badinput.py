@@ -208,6 +208,7 @@ CLI_CASES: dict[str, Case] = {
     "light direction zero": Case(render("-D", "light=0,0,0"), "direction"),
     "light direction nan": Case(render("-D", "light=nan,0,0"), "direction"),
     "light strength zero": Case(render("-D", "irradiance=0"), "black"),
+    "light strength negative": Case(render("-D", "irradiance=-1"), "irradiance must be"),
     "scene parameter not a number": Case(render("-D", "ks=banana"), "cannot load scene"),
     "unknown variant": Case(render("--variant", "nonsense"), "variant"),
     "unknown shape": Case(render("--shape", "teapot"), "teapot"),
@@ -460,3 +461,20 @@ def test_atomic_output_cleans_up_on_error(tmp_path):
         raise RuntimeError("writer failed")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.png"]
     assert out.read_bytes() == PRECIOUS
+
+
+@pytest.mark.parametrize("params, word", [
+    ({"light": "0,0,0"}, "direction"),
+    ({"light": "nan,0,0"}, "direction"),
+    ({"irradiance": -1}, "irradiance must be finite and >= 0"),
+])
+def test_a_session_refuses_the_lights_the_command_line_refuses(params, word):
+    # In Python these rendered a black image (a zero direction) or negative pixels.
+    with pytest.raises(se.ShadeEditError, match=word):
+        se.Session("sphere", width=8, height=8, **params)
+
+
+def test_a_light_of_zero_strength_still_loads():
+    # Zero is a light turned off, not a mistake: the session loads and renders black.
+    image = se.Session("sphere", width=8, height=8, irradiance=0).render(spp=1)
+    assert np.isfinite(image).all() and not image.any()

@@ -55,7 +55,7 @@ def _meshes(values) -> tuple:
 
 
 def cmd_render_sequence(args) -> None:
-    from ..cli import _check_lights, _quiet_mitsuba, _spp_for
+    from ..cli import _quiet_mitsuba, _spp_for
     from ..scenes_path import resolve_input
     from .output import render_sequence
     from .spec import ShotSpec
@@ -75,7 +75,6 @@ def cmd_render_sequence(args) -> None:
                     args.orbit, None if camera is None else str(camera), args.rest)
     # Everything checked here, in one process, before any frame renders or worker starts.
     shot = spec.build()
-    _check_lights(shot.session)
     spp = _spp_for(shot.session, args.spp)
     farm = args.workers is not None or args.address is not None
     # The optional packages too: a missing one is said now, not after the frames.
