@@ -91,7 +91,8 @@ def nearest_on_screen(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, sh
                 d2 = (gx - x) ** 2 + (gy - y) ** 2
                 best = np.flatnonzero(on)[np.argmin(d2[on])]
                 break
-        if radius >= max(w, h):
+        if cx - radius <= 0 and cy - radius <= 0 and cx + radius >= w - 1 \
+                and cy + radius >= h - 1:  # the window held the whole image
             return None
         radius *= 4
     tx, ty = float(gx[best]), float(gy[best])

@@ -245,13 +245,21 @@ def test_a_drag_that_ends_off_the_silhouette_ends_on_it(scenes):
     eye = np.array(s.sensor.world_transform().matrix, np.float64).reshape(4, 4)
     to_camera = np.linalg.inv(eye)
     m = s.editable()
-    world = np.append(np.asarray(b.point) @ m.to_world[:3, :3].T + m.to_world[:3, 3], 1)
-    cam = to_camera @ world
     fov = float(np.array(mi.traverse(s.sensor)["x_fov"]).ravel()[0])
-    px = (0.5 - cam[0] / cam[2] / (2 * np.tan(np.radians(fov) / 2))) * SIZE
+
+    def screen_x(point):
+        world = np.append(np.asarray(point) @ m.to_world[:3, :3].T + m.to_world[:3, 3], 1)
+        cam = to_camera @ world
+        return (0.5 - cam[0] / cam[2] / (2 * np.tan(np.radians(fov) / 2))) * SIZE
+
+    px = screen_x(b.point)
     assert right - 1 <= px - 0.5 <= right + 1.5, (px, right)
     s.drag_pixels((right - 6, y), (right + 9, y))
     assert np.allclose(s.edits.drags[-1].target, b.point)
+    # A pointer far past the image's edge goes to the silhouette too (it used to be "shows
+    # nowhere in the image": the search stopped before its window reached the image).
+    s.drag_pixels((right - 6, y), (8 * SIZE, y))
+    assert screen_x(s.edits.drags[-1].target) - 0.5 >= right - 1
 
 
 # --------------------------------------------------------------- bad mesh files
