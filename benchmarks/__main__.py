@@ -3,8 +3,10 @@
 Options: ``--smoke`` (tiny sizes, one repeat: proves the suite works), ``--repeats N``,
 ``--only NAME`` (repeatable; a substring of a benchmark name), ``--list``, ``--variant``,
 ``--markdown`` (print the Markdown table at the end). The exit status is 1 only if a
-benchmark raised; a missed target never fails the run. A smoke run judges no target (its sizes
-are not the targets'): ``met`` is left empty and recorded as ``info["met_at_smoke_size"]``.
+benchmark raised; a missed target never fails the run, and a benchmark needing an extra
+this environment lacks (the editor's, the farm's) says so in one line and is skipped. A
+smoke run judges no target (its sizes are not the targets'): ``met`` is left empty and
+recorded as ``info["met_at_smoke_size"]``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import traceback
 from datetime import datetime, timezone
 
 import mi_shadeedit
+from mi_shadeedit.errors import MissingExtra
 
 from .core import Config, discover
 from .machine import describe
@@ -49,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     machine = describe()
     print(f"machine: {machine_line(machine)}")
     print(f"mode: {'smoke' if cfg.smoke else 'full'}, {cfg.repeats} repeats (medians)\n")
-    rows, errors = [], []
+    rows, errors, skipped = [], [], []
     start = time.perf_counter()
     for b in benches:
         t0 = time.perf_counter()
@@ -63,6 +66,9 @@ def main(argv: list[str] | None = None) -> int:
                     row.info["met_at_smoke_size"], row.met = row.met, None
                 rows.append(row)
                 print(console_line(row), flush=True)
+        except MissingExtra as e:  # an optional part this environment lacks: said, not failed
+            skipped.append({"benchmark": b.name, "why": str(e)})
+            print(f"  {b.name}: skipped the rest, {e}", flush=True)
         except Exception:  # report and go on: one broken benchmark must not hide the others
             errors.append({"benchmark": b.name, "error": traceback.format_exc()})
             print(f"  {b.name} FAILED:\n{traceback.format_exc()}", file=sys.stderr, flush=True)
@@ -76,13 +82,15 @@ def main(argv: list[str] | None = None) -> int:
         "machine": machine,
         "rows": [r.to_dict() for r in rows],
         "errors": errors,
+        "skipped": skipped,
     }
     if args.markdown:
         print(markdown_table(result["rows"]) + "\n")
     if not args.no_write:
         path = write_result(result, RESULTS)
         print(f"wrote {path}")
-    print(f"total {result['total_s']:.1f} s; {len(errors)} benchmark(s) failed")
+    left_out = f", {len(skipped)} skipped (an extra not installed)" if skipped else ""
+    print(f"total {result['total_s']:.1f} s; {len(errors)} benchmark(s) failed{left_out}")
     return 1 if errors else 0
 
 

@@ -5,6 +5,11 @@ class ShadeEditError(ValueError):
     """A user-facing error: its message is one line that says what is wrong and how to fix it."""
 
 
+class MissingExtra(ShadeEditError):
+    """An optional dependency (one of the package's pip extras) is not installed; the
+    message names the extra to install."""
+
+
 #: Set by :func:`sigint_handler`. Mitsuba runs Python plugins from C++ while it loads a
 #: scene, and a KeyboardInterrupt raised in one came back as a load error naming it, or not
 #: at all (a Ctrl-C lost: the command ran to its end); long work checks this as well.

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ShadeEditError
+from .errors import MissingExtra
 from .session import Session
 from .ui.core import EditorCore, check_settings
 from .ui.gestures import (  # noqa: F401  (the editor's constants, where they were)
@@ -62,7 +62,7 @@ try:
     import anywidget
     from traitlets import List
 except ImportError:  # pragma: no cover - exercised only without the extra
-    raise ShadeEditError(
+    raise MissingExtra(
         "the Jupyter editor needs anywidget and JupyterLab: pip install '.[editor]'"
         " in the project's clone"
     ) from None

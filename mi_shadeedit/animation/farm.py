@@ -52,14 +52,14 @@ import uuid
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 
-from ..errors import ShadeEditError
+from ..errors import MissingExtra, ShadeEditError
 
 try:
     import dask
     import distributed
     from distributed import KilledWorker, WorkerPlugin, as_completed
 except ImportError:  # an optional dependency
-    raise ShadeEditError("rendering on a cluster needs Dask: pip install 'mi_shadeedit[farm]'"
+    raise MissingExtra("rendering on a cluster needs Dask: pip install 'mi_shadeedit[farm]'"
                          ) from None
 
 from ..fileio import remove_stale_temp_files, write_image

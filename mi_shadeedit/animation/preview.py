@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ShadeEditError
+from ..errors import MissingExtra, ShadeEditError
 from ..values import number, one_line, show
 from .sequence import frame_pattern
 
@@ -102,7 +102,7 @@ def check_writer(path: str | os.PathLike) -> None:
     try:
         import imageio  # noqa: F401
     except ImportError:
-        raise ShadeEditError("writing a preview needs the imageio package: pip install"
+        raise MissingExtra("writing a preview needs the imageio package: pip install"
                              " 'mi_shadeedit[video]' (in a clone: pip install '.[video]')"
                              ) from None
     if Path(path).suffix.lower() == ".mp4":

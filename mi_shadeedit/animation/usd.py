@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ShadeEditError
+from ..errors import MissingExtra, ShadeEditError
 from ..values import one_line
 from .sequence import frame_pattern
 
@@ -90,7 +90,7 @@ def _usd_modules():
     try:
         from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
     except ImportError:
-        raise ShadeEditError("writing USD needs the usd-core package: pip install"
+        raise MissingExtra("writing USD needs the usd-core package: pip install"
                              " 'mi_shadeedit[usd]' (in a clone: pip install '.[usd]')"
                              ) from None
     return Gf, Sdf, Tf, Usd, UsdGeom, Vt
