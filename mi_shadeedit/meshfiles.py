@@ -110,9 +110,11 @@ def _check_obj(path: Path) -> Path:
                         relative = True
                         i = n + 1 + i
                     if not 1 <= i <= n:
+                        why = (" (OBJ counts from 1; negative numbers count back from the"
+                               " last)") if i == 0 else ""
                         raise _error(path, f"face {faces} (line {number}) refers to"
                                            f" {_NAMES[kind]} {raw.decode()} but only {n} are"
-                                           " defined before it")
+                                           f" defined before it{why}")
                     parts[k] = str(i).encode()
                 fixed.append(b"/".join(parts))
             if relative:
