@@ -90,3 +90,20 @@ def test_mesh_is_outward_and_has_the_lookup_attribute(tmp_path):
     np.testing.assert_array_equal(np.array(params["vertex_lookup"]).reshape(-1, 3),
                                   pos.astype(np.float32))
     assert dr.width(params["vertex_texcoords"]) == 2 * len(uvs)
+
+
+def test_the_mesh_generator_command_refuses_what_it_cannot_do(tmp_path, capsys):
+    from mi_shadeedit.geometry.generate import main
+
+    out = tmp_path / "lumpy.ply"
+    assert main(["lumpy_sphere", str(out), "subdivisions=1"]) == 0 and out.stat().st_size
+    for argv, said in (
+        (["lumpy_sphere", str(tmp_path / "x.stl")], "must be a .ply or .obj file"),
+        (["lumpy_sphere", str(out), "subdivision=2"],
+         "no option subdivision (its options: subdivisions, amplitude, seed)"),
+        (["lumpy_sphere", str(out), "subdivisions=two"], "not a Python literal"),
+    ):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert said in err and "\n" not in err.strip(), err
+    assert not (tmp_path / "x.stl").exists()

@@ -22,6 +22,7 @@ with :func:`write_sequence`.
 from __future__ import annotations
 
 import ast
+import inspect
 import math
 import os
 import sys
@@ -514,6 +515,11 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    out = argv[1]
+    if not out.lower().endswith((".ply", ".obj")):
+        print(f"generate {argv[0]}: the output must be a .ply or .obj file, got {out!r}",
+              file=sys.stderr)
+        return 2
     kwargs = {}
     try:
         for arg in argv[2:]:
@@ -524,11 +530,16 @@ def main(argv: list[str] | None = None) -> int:
                 kwargs[key] = ast.literal_eval(value)
             except (ValueError, SyntaxError):
                 raise ShadeEditError(f"{key}: not a Python literal: {value!r}") from None
-        positions, faces, normals = GENERATORS[argv[0]](**kwargs)
+        generator = GENERATORS[argv[0]]
+        accepted = inspect.signature(generator).parameters
+        unknown = [k for k in kwargs if k not in accepted]
+        if unknown:
+            raise ShadeEditError(f"no option {', '.join(unknown)} (its options:"
+                                 f" {', '.join(accepted) or 'none'})")
+        positions, faces, normals = generator(**kwargs)
     except (ShadeEditError, TypeError) as e:
         print(f"generate {argv[0]}: {e}", file=sys.stderr)
         return 2
-    out = argv[1]
     if out.lower().endswith(".obj"):
         write_obj(out, positions, faces, normals)
     else:
