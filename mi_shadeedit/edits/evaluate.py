@@ -223,10 +223,12 @@ def place(edit: Edit, surface: Surface) -> Placed:
     start = np.linalg.norm(np.subtract(edit.center, edit.origin))
     reach = np.inf if unbounded else CHART_MARGIN * (start + edit.radius)
     center_sp = surface.project(center_point)
-    # A chart about to be built: old charts go first, and the placed edits holding them.
-    surface.make_room_for_chart(edit.origin, edit.axis, reach)
-    _drop_unkept(memo, surface)
     while True:
+        # A chart about to be built (the first, or a larger one where the last fell short):
+        # old charts go first, and the placed edits holding them, the last one included.
+        chart = placed = None
+        surface.make_room_for_chart(edit.origin, edit.axis, reach)
+        _drop_unkept(memo, surface)
         chart = surface.chart(edit.origin, edit.axis, reach)
         c = chart.coords(center_sp)[0]
         if not np.isfinite(c).all():
@@ -236,9 +238,6 @@ def place(edit: Edit, surface: Surface) -> Placed:
                     f" of {surface!r} that {np.round(edit.origin, 4).tolist()} is on (an edit"
                     " moves shading along the surface)")
             reach = 2 * reach
-            chart = None  # built without this one held, as below
-            surface.make_room_for_chart(edit.origin, edit.axis, reach)
-            _drop_unkept(memo, surface)
             continue
         placed = Placed(edit, chart, c, distance)
         if unbounded:
@@ -258,11 +257,6 @@ def place(edit: Edit, surface: Surface) -> Placed:
         if chart.radius >= need or np.isinf(chart.radius):
             break
         reach = max(2 * reach, CHART_MARGIN * need)
-        # The chart falls short: the larger one is built without this one held (here, by
-        # the surface or by placed edits that share its origin).
-        chart = placed = None
-        surface.make_room_for_chart(edit.origin, edit.axis, reach)
-        _drop_unkept(memo, surface)
     placed.prepare_taper(surface)
     memo[edit] = placed
     _evict(memo)
