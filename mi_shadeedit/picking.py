@@ -54,9 +54,10 @@ def cast(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, shapes) -> Hit:
     return Hit(None, np.array(si.p, np.float64).ravel(), o, d)
 
 
-def _first_hits(scene: mi.Scene, sensor: mi.Sensor, px: np.ndarray, py: np.ndarray, shape):
-    """For film points (pixel units, x right, y down), whether each ray's first hit is
-    ``shape``, and the world hit points."""
+def _first_hits(scene: mi.Scene, sensor: mi.Sensor, px: np.ndarray, py: np.ndarray, shapes):
+    """For film points (pixel units, x right, y down), which of ``shapes`` (a shape or a
+    list) each ray hits first (-1: none of them), and the world hit points."""
+    shapes = list(shapes) if isinstance(shapes, (list, tuple)) else [shapes]
     w, h = (int(v) for v in sensor.film().crop_size())
     position = mi.Point2f(((np.asarray(px, np.float64) + 0.5) / w).astype(np.float32),
                           ((np.asarray(py, np.float64) + 0.5) / h).astype(np.float32))
@@ -64,20 +65,25 @@ def _first_hits(scene: mi.Scene, sensor: mi.Sensor, px: np.ndarray, py: np.ndarr
     ray, _ = sensor.sample_ray(dr.zeros(mi.Float, n), dr.full(mi.Float, 0.5, n), position,
                                dr.full(mi.Point2f, 0.5, n))
     si = scene.ray_intersect(ray)
-    on = si.is_valid() & (si.shape == mi.ShapePtr(shape))
-    return np.array(on, bool), np.array(si.p, np.float64).T.reshape(n, 3)
+    valid = si.is_valid()
+    which = np.full(n, -1, np.int64)
+    for k, shape in enumerate(shapes):
+        which[np.array(valid & (si.shape == mi.ShapePtr(shape)), bool)] = k
+    return which, np.array(si.p, np.float64).T.reshape(n, 3)
 
 
-def nearest_on_screen(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, shape
-                      ) -> np.ndarray | None:
-    """The visible point of ``shape`` nearest the pixel (x, y) on screen (world space).
+def nearest_on_screen(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, shapes
+                      ) -> tuple[np.ndarray, mi.Shape] | None:
+    """The visible point nearest the pixel (x, y) on screen of ``shapes`` (one shape or a
+    list): the world point and the shape it is on.
 
     A drag that ends off its object goes there: for a pointer just past the silhouette, the
     silhouette, never a point across the object. Pixel centres in growing windows around the
-    pointer find the nearest pixel that shows the shape; the silhouette between it and the
-    pointer is then found along that segment to 1/4096 of its length. None: the shape shows
-    nowhere in the image.
+    pointer find the nearest pixel that shows one of the shapes; the silhouette between it
+    and the pointer is then found along that segment to 1/4096 of its length. None: no shape
+    shows in the image.
     """
+    shapes = list(shapes) if isinstance(shapes, (list, tuple)) else [shapes]
     w, h = (int(v) for v in sensor.film().crop_size())
     cx, cy = int(np.floor(x)), int(np.floor(y))
     radius = 8
@@ -86,7 +92,8 @@ def nearest_on_screen(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, sh
         ys = np.arange(max(cy - radius, 0), min(cy + radius, h - 1) + 1)
         gx, gy = (g.ravel() for g in np.meshgrid(xs, ys))
         if len(gx):
-            on, _ = _first_hits(scene, sensor, gx, gy, shape)
+            which, _ = _first_hits(scene, sensor, gx, gy, shapes)
+            on = which >= 0
             if on.any():
                 d2 = (gx - x) ** 2 + (gy - y) ** 2
                 best = np.flatnonzero(on)[np.argmin(d2[on])]
@@ -95,13 +102,15 @@ def nearest_on_screen(scene: mi.Scene, sensor: mi.Sensor, x: float, y: float, sh
                 and cy + radius >= h - 1:  # the window held the whole image
             return None
         radius *= 4
+    shape = shapes[which[best]]  # then the silhouette of that one
     tx, ty = float(gx[best]), float(gy[best])
     lo, hi = 0.0, 1.0  # the segment from the pointer (t = 0) to the pixel that hits (t = 1)
     for _ in range(2):
         t = np.linspace(lo, hi, 65)
-        on, points = _first_hits(scene, sensor, x + t * (tx - x), y + t * (ty - y), shape)
+        which, points = _first_hits(scene, sensor, x + t * (tx - x), y + t * (ty - y), shape)
+        on = which >= 0
         first = int(np.argmax(on)) if on.any() else len(t) - 1
         lo, hi, point = t[max(first - 1, 0)], t[first], points[first]
         if first == 0:
             break
-    return point
+    return point, shape

@@ -594,8 +594,9 @@ class Session:
              sensor: mi.Sensor | None = None, shape: str | None = None) -> Pick | None:
         """The editable surface point under pixel (x, y), or None if there is none.
 
-        With ``shape``, only that shape counts; with ``nearest`` too, a miss gives that
-        shape's visible point nearest the pixel on screen instead (None if it shows nowhere).
+        With ``shape``, only that shape counts. With ``nearest``, a miss gives the visible
+        point nearest the pixel on screen instead (of ``shape``, else of any editable shape;
+        past the silhouette: the silhouette; None only if it shows nowhere in the image).
         The pixel is one of ``sensor`` (default: the scene's camera at ``resolution``).
         """
         nearest = _flag(nearest, "nearest")
@@ -605,11 +606,12 @@ class Session:
         editable = next((s for s in candidates if s.shape is hit.shape), None)
         if editable is not None:
             p_world = hit.point
-        elif nearest and shape is not None:
-            editable = candidates[0]
-            p_world = nearest_on_screen(self.scene, sensor, x, y, editable.shape)
-            if p_world is None:
+        elif nearest:
+            found = nearest_on_screen(self.scene, sensor, x, y, [s.shape for s in candidates])
+            if found is None:
                 return None
+            p_world, hit_shape = found
+            editable = next(s for s in candidates if s.shape is hit_shape)
         else:
             return None
         p_obj = editable.to_object_point(p_world)
@@ -689,7 +691,59 @@ def _load_message(e: Exception, path: Path, params: dict | None = None) -> str:
         hint = f"did you mean {', '.join(dict.fromkeys(close))}? " if close else ""
         return (f"the scene has no <default> parameter for {names} ({hint}its parameters:"
                 f" {', '.join(known)})")
-    return message
+    # A value Mitsuba read but refused ("exponent must be >= 0", "must have 3 elements"): the
+    # parameters the failing element uses, as the user gave them (Mitsuba names its own).
+    if re.search(r"line \d+, col \d+", message) is None:
+        given = _parameters_used(path, message, params or {})
+        return f"{message} (the scene parameters given: {', '.join(given)})" if given \
+            else message
+    given = _parameters_used(path, message, params or {})
+    return f"{message} (from the scene parameter {', '.join(given)})" if given else message
+
+
+def _parameters_used(path: Path, message: str, params: dict) -> list[str]:
+    """``name=value`` of the given scene parameters that the element of the scene at the
+    message's "line L, col C" uses (in it or in what it holds); with no line in the message,
+    all that were given but ``width`` and ``height``."""
+    import xml.parsers.expat
+
+    given = {k: v for k, v in params.items() if k not in ("width", "height")}
+    if not given:
+        return []
+    where = re.search(r"line (\d+), col (\d+)", message)
+    if where is None:
+        return [f"{k}={_value_text(v)}" for k, v in given.items()]
+    line = int(where.group(1))
+    used: set[str] = set()
+    depth = [0]  # the element's depth while inside it, else 0
+    parser = xml.parsers.expat.ParserCreate()
+
+    def start(_name, attributes):
+        if depth[0]:
+            depth[0] += 1
+        elif parser.CurrentLineNumber == line:
+            depth[0] = 1
+        if depth[0]:
+            for value in attributes.values():
+                used.update(re.findall(r"\$(\w+)", value))
+
+    def end(_name):
+        if depth[0]:
+            depth[0] -= 1
+
+    parser.StartElementHandler, parser.EndElementHandler = start, end
+    try:
+        parser.Parse(path.read_bytes(), True)
+    except (OSError, xml.parsers.expat.ExpatError):
+        return []
+    return [f"{k}={_value_text(v)}" for k, v in given.items() if k in used]
+
+
+def _value_text(value) -> str:
+    """A scene parameter's value as the user wrote it (a sequence as ``1,2,3``)."""
+    if isinstance(value, (list, tuple)):
+        return ",".join(str(v) for v in value)
+    return str(value)
 
 
 def _shown(path: Path) -> str:

@@ -209,6 +209,10 @@ CLI_CASES: dict[str, Case] = {
     "light direction nan": Case(render("-D", "light=nan,0,0"), "direction"),
     "light strength zero": Case(render("-D", "irradiance=0"), "black"),
     "light strength negative": Case(render("-D", "irradiance=-1"), "irradiance must be"),
+    # A value Mitsuba refuses: the message names the parameter as given, not only Mitsuba's.
+    "exponent negative": Case(render("-D", "n=-5"), "from the scene parameter n=-5"),
+    "field of view zero": Case(render("-D", "fov=0"), "from the scene parameter fov=0"),
+    "light direction of two numbers": Case(render("-D", "light=1,2"), "given: light=1,2"),
     "scene parameter not a number": Case(render("-D", "ks=banana"), "cannot load scene"),
     "unknown variant": Case(render("--variant", "nonsense"), "variant"),
     "unknown shape": Case(render("--shape", "teapot"), "teapot"),

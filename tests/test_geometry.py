@@ -102,6 +102,11 @@ def test_the_mesh_generator_command_refuses_what_it_cannot_do(tmp_path, capsys):
         (["lumpy_sphere", str(out), "subdivision=2"],
          "no option subdivision (its options: subdivisions, amplitude, seed)"),
         (["lumpy_sphere", str(out), "subdivisions=two"], "not a Python literal"),
+        # The option as the user gave it, not the icosphere inside (it used to say
+        # "icosphere needs subdivisions >= 0"; 1.5 was cut to 1).
+        (["lumpy_sphere", str(out), "subdivisions=-1"],
+         "subdivisions must be an integer from 0 to 10, got -1"),
+        (["two_parts", str(out), "subdivisions=1.5"], "got 1.5"),
     ):
         assert main(argv) == 2
         err = capsys.readouterr().err

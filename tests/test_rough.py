@@ -254,6 +254,11 @@ def test_a_drag_that_ends_off_the_silhouette_ends_on_it(scenes):
 
     px = screen_x(b.point)
     assert right - 1 <= px - 0.5 <= right + 1.5, (px, right)
+    # Without naming the shape, the nearest of the editable ones: the same point (it used
+    # to be None: ``nearest`` did nothing without ``shape``), and far off the image too.
+    assert s.pick(right + 9, y, nearest=True) == b
+    far = s.pick(8 * SIZE, y, nearest=True)
+    assert far is not None and far.shape == a.shape and screen_x(far.point) - 0.5 >= right - 1
     s.drag_pixels((right - 6, y), (right + 9, y))
     assert np.allclose(s.edits.drags[-1].target, b.point)
     # A pointer far past the image's edge goes to the silhouette too (it used to be "shows

@@ -208,9 +208,11 @@ def icosphere(subdivisions: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray
     Each split puts a vertex at every edge's midpoint, pushed out to the unit sphere. It has
     ``10 * 4^s + 2`` vertices and ``20 * 4^s`` triangles; normals are the positions.
     """
+    # 10 is ten million vertices; one more would be 42 million (gigabytes).
+    if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)) \
+            or not 0 <= subdivisions <= 10:
+        raise ShadeEditError(f"subdivisions must be an integer from 0 to 10, got {subdivisions!r}")
     s = int(subdivisions)
-    if s < 0:
-        raise ShadeEditError("icosphere needs subdivisions >= 0")
     positions = _ICOSAHEDRON_VERTICES / np.linalg.norm(_ICOSAHEDRON_VERTICES, axis=1)[:, None]
     faces = _ICOSAHEDRON_FACES.copy()
     for _ in range(s):
