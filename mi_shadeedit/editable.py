@@ -122,13 +122,35 @@ def _one_copy(values: np.ndarray, other: np.ndarray | None) -> np.ndarray:
     return values
 
 
+#: Rows at a time for the whole-mesh steps at load (bounded temporaries at any size).
+ROWS = 1 << 16
+
+
 def _transform(m: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ m[:3, :3].T + m[:3, 3]
 
 
+def _transform_own(m: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """:func:`_transform` of float64 points that the caller owns and gives up (overwritten).
+
+    With the identity (most shapes), the same values in place, without the product's two
+    temporaries (24 MB each at 1e6 vertices): x * 1 + y * 0 + z * 0 + 0 is x, and a zero
+    becomes +0 as it does there.
+    """
+    if p.dtype == np.float64 and np.array_equal(m, np.eye(4)):
+        return np.add(p, 0.0, out=p)
+    return _transform(m, p)
+
+
 def _normalize(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
+    # A block of rows at a time: each row on its own, so the same values as one pass, with
+    # a block's temporaries (they were 56 MB at 1e6 vertices).
+    out = np.zeros_like(v)
+    for at in range(0, len(v), ROWS):
+        part = v[at:at + ROWS]
+        n = np.linalg.norm(part, axis=1, keepdims=True)
+        np.divide(part, n, out=out[at:at + ROWS], where=n > 0)
+    return out
 
 
 class EditableShape:
@@ -238,13 +260,17 @@ class EditableMesh(EditableShape):
         # where arithmetic needs them, which holds the same values.
         world32 = np.array(params[f"{prefix}vertex_positions"], np.float32).reshape(-1, 3)
         world = world32.astype(np.float64)
-        self.faces = np.array(params[f"{prefix}faces"], np.int64).reshape(-1, 3)
+        # int32 (24 MB at 1e6 vertices, not 48): the index arithmetic that could overflow it
+        # (edge keys) widens first; a mesh surface keeps checked int64 copies of its own.
+        self.faces = np.array(params[f"{prefix}faces"],
+                              np.int32 if len(world32) < 2**31 else np.int64).reshape(-1, 3)
         if f"{prefix}vertex_normals" in params and shape.has_vertex_normals():
             n_world = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
         else:
             n_world = None  # flat-shaded: the surface computes vertex normals
         #: Object-space vertex positions X and normals (the shape's own).
-        self.rest = _transform(self.to_object, world)
+        self.rest = _transform_own(self.to_object, world)
+        del world  # the rest positions themselves where the transform is the identity
         self.rest_normals = (None if n_world is None
                              else _normalize(n_world @ self.to_world[:3, :3]))
         #: World normals as Mitsuba loaded them from the file (another renderer loading the
@@ -252,11 +278,12 @@ class EditableMesh(EditableShape):
         self.loaded_normals = None if n_world is None else n_world.astype(np.float32)
         if (n_world is not None and "filename" in info.props and len(self.faces)
                 and file_has_normals(info.props["filename"]) is False
-                and np.isfinite(world).all()):
+                and np.isfinite(world32).all()):
             # Mitsuba computed these normals, on the seam-split mesh: the same rule summed in a
             # fixed order (Mitsuba's atomics change the last bits from run to run), with the
             # seam copies welded; shaded with from the start, edited or not. The mesh's own
             # normals (its shading frame, the hemisphere tests) become those too.
+            world = world32.astype(np.float64)  # Mitsuba's values (zeros keep their sign)
             own = vertex_normals(world, self.faces)
             welded = seam_welded_normals(world, self.faces, own)
             self.welds_seams = not np.array_equal(welded, own)
@@ -490,10 +517,15 @@ class EditableMesh(EditableShape):
     def _faces_of(self, vertices: np.ndarray) -> np.ndarray:
         """The faces using any of the mesh's own ``vertices``."""
         if self._vertex_faces is None:
-            corner = self.faces.ravel()
-            order = np.argsort(corner, kind="stable")
-            self._vertex_faces = ((order // 3).astype(np.int32),
-                                  np.searchsorted(corner[order], np.arange(len(self.rest) + 1)))
+            # The faces at each vertex, by scipy's counting sort of the corners (int32): half
+            # the temporaries of an argsort (77 MB, not 153, at 1e6 vertices, once).
+            from scipy.sparse import csr_array
+
+            n_faces = len(self.faces)
+            at = csr_array((np.ones(3 * n_faces, bool),
+                            (self.faces.ravel(), np.repeat(np.arange(n_faces, dtype=np.int32), 3))),
+                           shape=(len(self.rest), n_faces))
+            self._vertex_faces = (at.indices, at.indptr)
         from .geometry.topology import _ranges
 
         faces, start = self._vertex_faces

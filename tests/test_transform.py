@@ -41,3 +41,25 @@ def test_orbit_cameras_look_at_the_object_and_are_bounded():
         np.testing.assert_allclose(forward, -origin / np.linalg.norm(origin), atol=1e-5)
     assert len(s.cameras._cache) <= 16
     assert s.camera() is s.sensor
+
+
+def test_the_load_time_transforms_give_the_values_of_one_whole_pass():
+    # At load the identity is applied in place and normals are normalised a block of rows
+    # at a time (bounded temporaries); the values must be those of the whole product.
+    from mi_shadeedit import editable as ed
+
+    rng = np.random.default_rng(4)
+    p = rng.normal(size=(ed.ROWS + 77, 3)) * 10.0 ** rng.integers(-30, 30, size=(1, 3))
+    p[:5] = [[0.0, -0.0, 1.0], [-0.0, -0.0, -0.0], [5e-324, -5e-324, 1e150],
+             [-1e-310, 3.0, -0.0], [1.0, 0.0, 0.0]]
+    eye = np.eye(4)
+    want = ed._transform(eye, p)
+    got = ed._transform_own(eye, p.copy())
+    assert got.tobytes() == want.tobytes()
+    moved = np.array([[0, -1, 0, 2], [1, 0, 0, 0], [0, 0, 3, 1], [0, 0, 0, 1]], float)
+    assert ed._transform_own(moved, p.copy()).tobytes() == ed._transform(moved, p).tobytes()
+    n = p.copy()
+    n[7] = 0.0  # a zero normal stays zero
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    one_pass = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    assert ed._normalize(n).tobytes() == one_pass.tobytes()

@@ -151,7 +151,8 @@ class LookupField:
                  faces: np.ndarray):
         self.surface = surface
         self.rest = rest
-        self.faces = np.asarray(faces, np.int64)
+        faces = np.asarray(faces)
+        self.faces = faces if faces.dtype in (np.int32, np.int64) else faces.astype(np.int64)
         # The longest edge, the lattices' jump rule, is made for the faces asked about (a
         # stored one is 8 bytes a face: 16 MB at 1e6 vertices); here only its maximum.
         self._max_edge = max((float(self.edge_of(np.arange(at, min(at + BLOCK, len(faces))))
