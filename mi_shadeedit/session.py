@@ -14,6 +14,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 
@@ -26,6 +27,7 @@ from .edits import Drag, EditFile, Edits
 from .edits.evaluate import MODES
 from .edits.keys import Keys
 from .errors import ShadeEditError, check_interrupted, checked_calls
+from .heap import release_free_memory
 from .keyframes import KeyTable
 from .lights import check_lights
 from .loading import load_dict, load_scene
@@ -209,6 +211,7 @@ class Session:
         self.frame: float | None = None
         self._in_progress: DragInProgress | None = None
         self._fast: set[str] = set()  # shapes whose fast apply is on show (see settle)
+        self._originals_released = False  # see apply
         self.last_changed = False
         if not self.scene.sensors():
             raise ShadeEditError(f"scene {path.name} has no sensor (camera) to render from")
@@ -276,6 +279,14 @@ class Session:
         self.last_changed = changed
         self._write_lattices()
         self.params.update()
+        if changed and not self._originals_released:
+            # The meshes' attributes as loaded were Dr.Jit's own allocations; replaced by
+            # numpy-backed ones, they wait in Dr.Jit's cache for a buffer of their size that
+            # never comes (32 MB at 1e6 vertices): handed back once.
+            dr.flush_malloc_cache()
+            self._originals_released = True
+        if changed and not fast:
+            release_free_memory()
         ids = {editable.id for editable in targets}
         self._fast = self._fast | ids if fast else self._fast - ids
 

@@ -84,3 +84,41 @@ def test_fig1_dragging_the_highlight_edge_outward_makes_an_ellipse():
     assert (c1 - c0) @ direction > 0.25 * r_px  # centroid moved towards B
     assert drag.kernel == "wendland"
 
+
+
+def test_the_freed_heap_is_handed_back_when_an_edit_rests_never_while_it_moves(monkeypatch):
+    import mi_shadeedit.session as session_module
+
+    calls = []
+    monkeypatch.setattr(session_module, "release_free_memory", lambda: calls.append(1))
+    s = se.Session(SPHERE_XML, width=32, height=32)
+    calls.clear()
+    drag = s.begin_drag((-0.18, -0.967, 0.18))
+    for t in ((0.0, -0.99, 0.1), (0.05, -0.997, -0.05)):
+        drag.preview(t)
+    assert calls == []  # every move of the drag: not one
+    drag.commit()
+    assert calls == [1]  # at rest: once
+
+
+def test_release_free_memory_lowers_the_resident_size():
+    import sys
+
+    from mi_shadeedit.heap import release_free_memory
+
+    if not sys.platform.startswith("linux"):
+        assert release_free_memory() is False
+        return
+
+    def rss():
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
+
+    # Blocks below glibc's mmap threshold, written, then three in four freed: the heap keeps
+    # those pages (the kept ones pin it) until trimmed.
+    blocks = [bytearray(b"x" * 60_000) for _ in range(4000)]  # 240 MB
+    kept = blocks[::4]  # noqa: F841
+    del blocks
+    before = rss()
+    assert release_free_memory() is True
+    assert rss() < before - 100_000  # KiB: most of the 180 MB freed is back
