@@ -234,7 +234,9 @@ class EditableShape:
                     " from its source: it is on another part of the mesh, or beyond what one"
                     " chart around the source covers (past a hole, on the far side); an edit"
                     " moves shading along the surface, so drag a shorter way")
-            kernel_args["radius"] = DEFAULT_RADIUS_FACTOR * length or 1e-6 * self.surface.size
+            # (A drag shorter than a millionth of the object, a click, gets that radius, not
+            # one of 1e-16 from the projection's rounding.)
+            kernel_args["radius"] = max(DEFAULT_RADIUS_FACTOR * length, 1e-6 * self.surface.size)
         return Drag(a, b, **kernel_args)
 
     @property

@@ -185,6 +185,7 @@ def check_output(
     inputs: Iterable[str | os.PathLike] = (),
     kinds: Iterable[str] | None = IMAGE_EXTENSIONS,
     what: str = "output",
+    example: str = "render",
 ) -> Path:
     """Check that ``path`` can be written, without touching anything.
 
@@ -200,6 +201,9 @@ def check_output(
     what
         The path's name in messages: ``"output"`` (the command's ``-o``), or the name of the
         argument that gave it (``"path"``).
+    example
+        The file name a folder given as the path is told to take (``render`` + the first
+        kind: ``render.png``).
 
     Returns
     -------
@@ -222,8 +226,8 @@ def check_output(
                                  " another output path")
     target = Path(os.path.realpath(out)) if out.is_symlink() else out
     if target.is_dir():
-        example = f"such as {one_line(str(out / ('render' + kinds[0])))}" if kinds else "in it"
-        raise ShadeEditError(f"{what} {shown} is a folder; give a file name {example}")
+        named = f"such as {one_line(str(out / (example + kinds[0])))}" if kinds else "in it"
+        raise ShadeEditError(f"{what} {shown} is a folder; give a file name {named}")
     if kinds is not None and out.suffix.lower() not in kinds:
         raise ShadeEditError(f"{what} must end in {', '.join(kinds)} (any case): {shown}")
     if target.exists() and not target.is_file():

@@ -35,8 +35,8 @@ def check_lights(scene: mi.Scene) -> None:
             m = None
         if m is not None and not np.isfinite(m).all():
             raise ShadeEditError(
-                f"{name} has a zero or non-finite direction/transform (e.g. light=0,0,0);"
-                " nothing was rendered")
+                f"{name} has a zero or non-finite direction or transform (its to_world holds"
+                " NaN or Inf); nothing was rendered")
         params = mi.traverse(emitter)
         for key in params.keys():
             if key not in STRENGTHS:

@@ -291,7 +291,7 @@ def write_scene(mesh: str | os.PathLike, scene: str | os.PathLike,
         raise ShadeEditError(f"mesh file not found: {one_line(str(mesh))}")
     if up not in FRAMES:
         raise ShadeEditError(f"up must be one of {', '.join(FRAMES)}, got {up!r}")
-    out = check_output(out, inputs=[mesh], kinds=(".xml",))
+    out = check_output(out, inputs=[mesh], kinds=(".xml",), example="scene")
     if (out.exists() or out.is_symlink()) and not force:
         raise ShadeEditError(f"{one_line(str(out))} exists; add --force to overwrite it")
     positions = mesh_positions(mesh, variant)

@@ -112,3 +112,7 @@ def test_the_mesh_generator_command_refuses_what_it_cannot_do(tmp_path, capsys):
         err = capsys.readouterr().err
         assert said in err and "\n" not in err.strip(), err
     assert not (tmp_path / "x.stl").exists()
+    assert main(["lumpy", str(out)]) == 2
+    assert "no shape 'lumpy' (shapes: torus, knot" in capsys.readouterr().err
+    assert main(["--help"]) == 0  # each shape with its options, which only a typo showed
+    assert "lumpy_sphere    subdivisions=4, amplitude=0.15, seed=0" in capsys.readouterr().out

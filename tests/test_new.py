@@ -142,6 +142,7 @@ def _bad_ply(path):
     ("output txt", ".xml"),
     ("output is the mesh", "input"),
     ("output folder missing", "does not exist"),
+    ("output is a folder", "give a file name such as"),  # ... DIR/scene.xml, checked below
 ])
 def test_bad_input_is_one_line(tmp_path, capsys, case, words):
     p, f, _ = lumpy_sphere(1)
@@ -164,6 +165,9 @@ def test_bad_input_is_one_line(tmp_path, capsys, case, words):
         out.hardlink_to(mesh)
     elif case == "output folder missing":
         out = tmp_path / "no" / "scene.xml"
+    elif case == "output is a folder":
+        out = tmp_path
+        words += f" {tmp_path / 'scene.xml'}"  # a scene's name, not render.xml
     before = sorted(p.name for p in tmp_path.iterdir())
     code, printed, err = _run(["new", str(mesh), "-o", str(out)], capsys)
     assert code == 2 and printed == "", err

@@ -510,12 +510,21 @@ GENERATORS = {
 def main(argv: list[str] | None = None) -> int:
     """``python -m mi_shadeedit.geometry.generate SHAPE OUT.(ply|obj) [key=value ...]``."""
     argv = sys.argv[1:] if argv is None else argv
+    usage = ("usage: python -m mi_shadeedit.geometry.generate "
+             f"{{{','.join(GENERATORS)}}} OUT.ply|OUT.obj [key=value ...]")
+    if argv[:1] in (["-h"], ["--help"]):
+        print(usage + "\n\nshapes and their options (key=value, Python literals):")
+        for name, generator in GENERATORS.items():
+            options = ", ".join(f"{k}={p.default!r}" for k, p in
+                                inspect.signature(generator).parameters.items())
+            print(f"  {name:<16}{options or '(none)'}")
+        return 0
+    if argv and argv[0] not in GENERATORS and not argv[0].startswith("-"):
+        print(f"generate: no shape {argv[0]!r} (shapes: {', '.join(GENERATORS)})",
+              file=sys.stderr)
+        return 2
     if len(argv) < 2 or argv[0] not in GENERATORS:
-        print(
-            "usage: python -m mi_shadeedit.geometry.generate "
-            f"{{{','.join(GENERATORS)}}} OUT.ply|OUT.obj [key=value ...]",
-            file=sys.stderr,
-        )
+        print(usage + " (--help: the shapes' options)", file=sys.stderr)
         return 2
     out = argv[1]
     if not out.lower().endswith((".ply", ".obj")):
