@@ -704,27 +704,26 @@ def _load_message(e: Exception, path: Path, params: dict | None = None) -> str:
                 f" {', '.join(known)})")
     # A value Mitsuba read but refused ("exponent must be >= 0", "must have 3 elements"): the
     # parameters the failing element uses, as the user gave them (Mitsuba names its own).
-    if re.search(r"line \d+, col \d+", message) is None:
-        given = _parameters_used(path, message, params or {})
-        return f"{message} (the scene parameters given: {', '.join(given)})" if given \
-            else message
-    given = _parameters_used(path, message, params or {})
-    return f"{message} (from the scene parameter {', '.join(given)})" if given else message
+    where = re.search(r"line (\d+), col \d+", message)
+    line = None if where is None else int(where.group(1))
+    given = _parameters_used(path, line, params or {})
+    if not given:
+        return message
+    lead = "the scene parameters given:" if line is None else "from the scene parameter"
+    return f"{message} ({lead} {', '.join(given)})"
 
 
-def _parameters_used(path: Path, message: str, params: dict) -> list[str]:
-    """``name=value`` of the given scene parameters that the element of the scene at the
-    message's "line L, col C" uses (in it or in what it holds); with no line in the message,
-    all that were given but ``width`` and ``height``."""
+def _parameters_used(path: Path, line: int | None, params: dict) -> list[str]:
+    """``name=value`` of the given scene parameters that the scene's element starting on
+    ``line`` uses (in it or in what it holds); with no line, all that were given but
+    ``width`` and ``height``."""
     import xml.parsers.expat
 
     given = {k: v for k, v in params.items() if k not in ("width", "height")}
     if not given:
         return []
-    where = re.search(r"line (\d+), col (\d+)", message)
-    if where is None:
+    if line is None:
         return [f"{k}={_value_text(v)}" for k, v in given.items()]
-    line = int(where.group(1))
     used: set[str] = set()
     depth = [0]  # the element's depth while inside it, else 0
     parser = xml.parsers.expat.ParserCreate()
