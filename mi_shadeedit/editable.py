@@ -398,7 +398,6 @@ class EditableMesh(EditableShape):
         if key == self._written:
             return False
         state = self.field.state(drags, self.edits.mode, exact)
-        p, n = state.p, state.n
         rest = self.field.rest.p
         if self._last is None:
             self._last = self.field.state((), self.edits.mode)
@@ -408,16 +407,18 @@ class EditableMesh(EditableShape):
         # vertices either move reached), else by comparing every row.
         rows = changed_rows(self._last, state)
         if rows is None:
+            p, n = state.p, state.n
             last_p, last_n = self._last.p, self._last.n
             rows = np.flatnonzero(np.any(p != last_p, axis=1) | np.any(n != last_n, axis=1))
         p_world, n_world = self._world
         if len(rows):
-            # Vertices back at rest get the shape's own values bit for bit.
-            p_rows = p[rows]
+            # Vertices back at rest get the shape's own values bit for bit. (The rows only:
+            # a state may hold only those, on its base's values.)
+            p_rows, n_rows = state.take(rows)
             moved = np.any(p_rows != rest[rows], axis=1)
             go, back = rows[moved], rows[~moved]
             p_world[go] = _transform(self.to_world, p_rows[moved])
-            n_world[go] = _normalize(n[go] @ self._normal_to_world)
+            n_world[go] = _normalize(n_rows[moved] @ self._normal_to_world)
             if len(back):
                 p_world[back] = self._own_position[back]
                 n_world[back] = self._own_normal[back]

@@ -193,10 +193,54 @@ def test_stacks_kept_as_rows_come_back_bit_for_bit():
                     assert np.array_equal(getattr(a.lattice, name),
                                           getattr(b.lattice, name)), (len(stack), name)
         kept = [e for k, e in rows._cache.items() if k != ()]
-        assert len([e for e in kept if isinstance(e, State)]) <= rows.WHOLE_STATES + 1
-        stored_as_rows += len(kept) - len([e for e in kept if isinstance(e, State)])
+        assert len([e for e in kept if isinstance(e, State) and e.whole]) \
+            <= rows.WHOLE_STATES + 1
+        stored_as_rows += len(kept) - len([e for e in kept if isinstance(e, State) and e.whole])
         lattice_parts += sum(getattr(e, "lattice_faces", None) is not None for e in kept)
     assert stored_as_rows > 0 and lattice_parts > 0
+
+
+@pytest.mark.parametrize("mesh", ["lumpy", "sphere"])
+def test_states_made_in_their_bases_arrays_keep_every_value(mesh):
+    # A new state is made in its base's arrays (the base keeps the rows where the two
+    # differ). Read only by rows, as the renderer reads them, a field working that way must
+    # give every stack the values of a field whose states are all read whole (so never
+    # lent); and states held from before, read whole afterwards, their own values.
+    from mi_shadeedit.edits.field import LookupField
+    from mi_shadeedit.geometry.generate import lumpy_sphere
+    from mi_shadeedit.geometry.mesh import MeshSurface
+    from mi_shadeedit.geometry.surface import SurfacePoints
+
+    p, f, n = lumpy_sphere(3)
+    if mesh == "lumpy":
+        surface = MeshSurface(p, f, n)
+        points = surface.vertex_points()
+    else:  # the sphere's own lookup (no folding), on the vertices of a mesh of it
+        p = p / np.linalg.norm(p, axis=1, keepdims=True)
+        n, surface = p.copy(), se.Sphere()
+        points = SurfacePoints(p)
+    lent = LookupField(surface, points, n, f)
+    whole = LookupField(surface, points, n, f)
+    rng = np.random.default_rng(5)
+    drags = []
+    for _ in range(6):
+        a = p[rng.integers(len(p))]
+        b = surface.project_np((a + rng.normal(scale=0.06, size=3))[None])[0]
+        drags.append(se.Drag(a, b, radius=float(rng.uniform(0.15, 0.4))))
+    history = [drags[:k] for k in range(1, 7)] + [drags[:k] for k in (5, 3, 4, 6, 2)]
+    history += [[*drags[:2], drags[5]], drags[:3]]  # a branch, then back
+    every = np.arange(len(p))
+    held, lends = [], 0
+    for stack in history:
+        for exact in (False, True):
+            a, b = lent.state(stack, exact=exact), whole.state(stack, exact=exact)
+            ap, an = a.take(every)
+            assert np.array_equal(ap, b.p) and np.array_equal(an, b.n), len(stack)
+            held.append((a, b.p.copy(), b.n.copy()))
+        lends += sum(not e.whole for e in lent._cache.values() if hasattr(e, "whole"))
+    assert lends > 0  # the lending was exercised, not only the copies
+    for a, bp, bn in held:
+        assert np.array_equal(a.p, bp) and np.array_equal(a.n, bn)
 
 
 def test_a_new_state_is_made_with_only_its_base_whole(monkeypatch):
@@ -212,7 +256,8 @@ def test_a_new_state_is_made_with_only_its_base_whole(monkeypatch):
     extend, seen = field._extend, []
 
     def counting(base, key, exact):
-        whole = [k for k, e in field._cache.items() if k != () and isinstance(e, State)]
+        whole = [k for k, e in field._cache.items()
+                 if k != () and isinstance(e, State) and e.whole]
         seen.append((whole, base.key))
         return extend(base, key, exact)
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..geometry import Surface, SurfacePoints
 from .base import Edit
-from .evaluate import carry, lookup, may_move, place, warp
+from .evaluate import carry, lookup, may_move, place, squared_distances, warp
 from .lattice import Lattice, is_member, refine, sample_at
 from .weights import reach as kernel_reach
 
@@ -55,7 +55,6 @@ class StackKey(tuple):
         return StackKey, (tuple(self),)  # not the hash: strings hash anew in each process
 
 
-@dataclass(eq=False)
 class State:
     """The lookup of one edit stack: positions and normals at every vertex, and lattices.
 
@@ -74,20 +73,94 @@ class State:
     faces
         Faces whose lookup may differ from the base's (the newest edit reaches them; made
         with the lattices).
+
+    A state is 48 bytes a vertex (48 MB at 1e6 vertices), and the states of neighbouring
+    stacks differ in few rows. So the field makes a new one as its base's values with the rows
+    its newest edit reached replaced (``_over``), and makes it whole, when it becomes a base
+    itself, in its base's arrays where nothing else has seen those (:meth:`lend`): the base
+    then holds only its own rows. ``p`` and ``n`` give any state's values whole, bit for bit
+    (a copy, made once, for one that has none); :meth:`take` reads rows without that copy.
     """
 
-    key: tuple
-    p: np.ndarray
-    n: np.ndarray
-    lattice: Lattice | None
-    base_key: tuple | None = None
-    reached: np.ndarray | None = None
-    faces: np.ndarray | None = None
+    def __init__(self, key: tuple, p: np.ndarray | None, n: np.ndarray | None,
+                 lattice: Lattice | None, base_key: tuple | None = None,
+                 reached: np.ndarray | None = None, faces: np.ndarray | None = None):
+        self.key, self.lattice = key, lattice
+        self.base_key, self.reached, self.faces = base_key, reached, faces
+        self._p, self._n = p, n
+        #: ``(other, rows, p_rows, n_rows)``: this state's values are ``other``'s with
+        #: ``rows`` replaced (after :meth:`lend`; None while it holds its own arrays).
+        self._over: tuple | None = None
+        #: Whether its arrays were handed out (``p``, ``n``): then they are never lent.
+        self._seen = False
 
     @property
     def exact(self) -> bool:
         """Whether its lattices are made."""
         return self.lattice is not None
+
+    @property
+    def whole(self) -> bool:
+        """Whether it holds its own arrays (not lent to another state)."""
+        return self._over is None
+
+    @property
+    def p(self) -> np.ndarray:
+        self._own()
+        self._seen = True
+        return self._p
+
+    @property
+    def n(self) -> np.ndarray:
+        self._own()
+        self._seen = True
+        return self._n
+
+    def take(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(p[index], n[index])`` (copies), without making a lent state whole."""
+        chain, state = self._chain()
+        p, n = state._p[index], state._n[index]
+        if chain:
+            index = np.asarray(index)
+            for other in reversed(chain):  # from the whole one back to this one
+                _, rows, p_rows, n_rows = other._over
+                at = np.searchsorted(rows, index)
+                hit = at < len(rows)
+                hit[hit] = rows[at[hit]] == index[hit]
+                p[hit], n[hit] = p_rows[at[hit]], n_rows[at[hit]]
+        return p, n
+
+    def lend(self, to: State, rows: np.ndarray, p_rows: np.ndarray,
+             n_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Give this state's arrays to ``to``, which differs from it in the sorted ``rows``
+        (taking the values ``p_rows``, ``n_rows`` there); this state keeps its own rows.
+        Returns those kept rows ``(p, n)``."""
+        p, n = self._p, self._n
+        mine = p[rows], n[rows]
+        p[rows], n[rows] = p_rows, n_rows
+        to._p, to._n, to._over = p, n, None
+        self._p = self._n = None
+        self._over = (to, rows, *mine)
+        return mine
+
+    def _chain(self) -> tuple[list[State], State]:
+        """The lent states from this one to the whole one they rest on, and that one."""
+        chain, state = [], self
+        while state._over is not None:
+            chain.append(state)
+            state = state._over[0]
+        return chain, state
+
+    def _own(self) -> None:
+        """Hold its own arrays again (a copy of the whole one it rests on, rows restored)."""
+        if self._over is None:
+            return
+        chain, state = self._chain()
+        p, n = state._p.copy(), state._n.copy()
+        for other in reversed(chain):
+            _, rows, p_rows, n_rows = other._over
+            p[rows], n[rows] = p_rows, n_rows
+        self._p, self._n, self._over = p, n, None
 
 
 @dataclass(eq=False)
@@ -207,7 +280,8 @@ class LookupField:
                 # whole state more than are kept (48 MB at 1e6 vertices).
                 self._compact(0 if base.key == () else self.WHOLE_WHILE_EXTENDING)
                 last = k == len(drags)
-                base = self._extend(base, key if last else StackKey((mode, *drags[:k])),
+                base = self._extend(self._settle(base),
+                                    key if last else StackKey((mode, *drags[:k])),
                                     exact or not last)
                 self._remember(base)
             state = base
@@ -267,10 +341,12 @@ class LookupField:
         # Every point of a triangle is within its longest edge of each corner: the corners'
         # distances pick a few candidates cheaply, the exact distance decides among them.
         centre = np.asarray(edit.center, np.float64)
-        d = self.rest.p - centre
         reach = radius * 1.001 + self._max_edge
-        near = np.einsum("ij,ij->i", d, d) < reach * reach
-        candidates = np.flatnonzero(np.take(near, self.faces).any(axis=1))
+        near = squared_distances(self.rest.p, centre) < reach * reach
+        # A block of faces at a time: np.take makes int32 faces intp first (48 MB).
+        candidates = np.concatenate([
+            at + np.flatnonzero(near[self.faces[at:at + BLOCK]].any(axis=1))
+            for at in range(0, len(self.faces), BLOCK)] or [np.zeros(0, np.int64)])
         keep = np.zeros(len(candidates), bool)
         for at in range(0, len(candidates), 1 << 16):  # bounded temporaries
             part = candidates[at:at + (1 << 16)]
@@ -280,7 +356,7 @@ class LookupField:
 
     def point_normals(self, points: SurfacePoints, index: np.ndarray) -> np.ndarray:
         """Normals at looked-up points of the vertices ``index``; unmoved ones keep theirs."""
-        rest_normals = self._cache[()].n
+        rest_normals = self._cache[()]._n
         if not len(index):
             return np.zeros((0, 3))
         n = self.surface.normal(points)
@@ -294,7 +370,8 @@ class LookupField:
         each triangle, or its lattice where the triangle has one (the renderer's rule)."""
         if base.key == ():  # nothing below: the surface itself
             return points.p.copy(), self.surface.normal(points)
-        p, n = self.surface.fold(points, base.p, base.n)
+        base = self._settle(base)
+        p, n = self.surface.fold(points, base._p, base._n)
         lattice = base.lattice
         if lattice is not None and len(lattice):
             fine = np.flatnonzero(is_member(points.face, lattice.faces))
@@ -315,18 +392,22 @@ class LookupField:
             coords = placed.chart.coords(sub)
         moved, carried = carry(placed, sub, coords, placed.weights(sub, coords, self.surface))
         reached = candidates[moved]
-        p, n = base.p.copy(), base.n.copy()
-        if len(reached):
-            if self.surface.can_fold:
-                if base.key == ():
-                    p[reached], n[reached] = carried.p, self.point_normals(carried, reached)
-                else:
-                    p[reached], n[reached] = self.fold(carried, base)
-            else:  # a sphere: its lookup is cheap, evaluated through every older edit
-                # (L = W_1 o ... o W_n: the newest edit's move is ``carried``)
-                looked = lookup(drags[:-1], carried, self.surface, mode)
-                p[reached], n[reached] = looked.p, self.point_normals(looked, reached)
-        state = State(key, p, n, None, base.key, reached)
+        if len(reached) > 1 and not (reached[1:] > reached[:-1]).all():
+            order = np.argsort(reached, kind="stable")  # rows are looked up sorted
+            reached, carried = reached[order], carried.take(order)
+        if not len(reached):
+            p, n = np.zeros((0, 3)), np.zeros((0, 3))
+        elif self.surface.can_fold:
+            p, n = ((carried.p, self.point_normals(carried, reached)) if base.key == ()
+                    else self.fold(carried, base))
+        else:  # a sphere: its lookup is cheap, evaluated through every older edit
+            # (L = W_1 o ... o W_n: the newest edit's move is ``carried``)
+            looked = lookup(drags[:-1], carried, self.surface, mode)
+            p, n = looked.p, self.point_normals(looked, reached)
+        # The base's values with the reached rows replaced: not a copy of the base (48 MB
+        # at 1e6 vertices, and a drag in progress makes one each move).
+        state = State(key, None, None, None, base.key, reached)
+        state._over = (base, reached, p, n)
         return self._add_lattices(state, base) if exact else state
 
     def _add_lattices(self, state: State, base: State | None = None) -> State:
@@ -351,19 +432,17 @@ class LookupField:
                          near=True)  # the faces it reaches
             return self.fold(moved, base)
 
-        corners = all_faces[faces]
         # Faces with a lattice below have a stored lookup of their own along their edges.
         private = np.zeros(len(all_faces), bool)
         if base.lattice is not None:
             private[base.lattice.faces] = True
-        fresh = refine(faces, state.p[corners], state.n[corners], evaluate, self.edge_of(faces),
-                       surface.size, shared=(all_faces, private))
-        lattice = Lattice.merge(base.lattice, fresh, drop=faces)
-        exact = State(state.key, state.p, state.n, lattice, state.base_key, state.reached,
-                      faces)
-        if state.key in self._cache:
-            self._cache[state.key] = exact
-        return exact
+        fresh = refine(faces, lambda part: state.take(all_faces[part]), None, evaluate,
+                       self.edge_of(faces), surface.size, shared=(all_faces, private))
+        # The state itself becomes exact (a second state on the same arrays could see them
+        # change when one is lent).
+        state.lattice = Lattice.merge(base.lattice, fresh, drop=faces)
+        state.faces = faces
+        return state
 
     def _paper(self, key: tuple) -> State:
         """A paper-mode stack, through every edit at each point (it does not compose)."""
@@ -415,7 +494,7 @@ class LookupField:
             while isinstance(anchor, _Delta):
                 chain.append(anchor)
                 anchor = self._cache[anchor.anchor]
-            p, n = anchor.p.copy(), anchor.n.copy()
+            p, n = anchor.take(np.arange(len(self.rest)))
             lattice = anchor.lattice
             for delta in reversed(chain):  # from the whole one down to this one
                 p[delta.rows], n[delta.rows] = delta.p, delta.n
@@ -433,10 +512,10 @@ class LookupField:
             # have theirs (those of a drag in progress are not made).
             mine, theirs = state.lattice, self._cache[anchor].lattice
             if mine is None or theirs is None or faces is None:
-                return _Delta(state.key, anchor, rows, state.p[rows], state.n[rows], mine,
+                return _Delta(state.key, anchor, rows, *state.take(rows), mine,
                               state.base_key, state.reached, state.faces)
             part = mine._subset(is_member(mine.faces, faces), mine.checked)
-            return _Delta(state.key, anchor, rows, state.p[rows], state.n[rows], part,
+            return _Delta(state.key, anchor, rows, *state.take(rows), part,
                           state.base_key, state.reached, state.faces, faces)
 
         if state.reached is not None and (state.base_key in whole or state.base_key == ()):
@@ -477,7 +556,7 @@ class LookupField:
         whole = {k for k in self._recent[len(older):] if isinstance(self._cache.get(k), State)}
         for key in older:
             entry = self._cache.get(key)
-            if not isinstance(entry, State):
+            if not isinstance(entry, State) or self._rested_on(entry):
                 continue
             if not entry.exact:  # an earlier move of a drag in progress: not asked again
                 self._recent.remove(key)
@@ -487,11 +566,30 @@ class LookupField:
             if delta is not None:
                 self._cache[key] = delta
 
+    def _rested_on(self, state: State) -> bool:
+        """Whether another kept state is ``state``'s values with some rows replaced."""
+        return any(isinstance(e, State) and e._over is not None and e._over[0] is state
+                   for e in self._cache.values())
+
+    def _settle(self, state: State) -> State:
+        """``state`` holding its own arrays: made in those of the state it rests on where the
+        field alone holds them (that one keeps its own rows), else a copy."""
+        if state._over is not None:
+            other, rows, p, n = state._over
+            if (other.key != () and other.whole and not other._seen
+                    and self._cache.get(other.key) is other):
+                other.lend(state, rows, p, n)
+            else:
+                state._own()
+        return state
+
     def _forget(self, key: tuple) -> None:
         """Drop a kept state, and those kept as rows of it."""
-        self._cache.pop(key, None)
+        entry = self._cache.pop(key, None)
         for other in [k for k, e in self._cache.items()
-                      if isinstance(e, _Delta) and e.anchor == key]:
+                      if (isinstance(e, _Delta) and e.anchor == key)
+                      or (isinstance(e, State) and e._over is not None
+                          and e._over[0] is entry)]:
             if other in self._recent:
                 self._recent.remove(other)
             self._forget(other)
@@ -506,7 +604,7 @@ def changed_rows(old: State | None, new: State) -> np.ndarray | None:
     if old is None:
         return None
     if old.key == new.key:
-        return np.zeros(0, np.int64) if old.p is new.p else None
+        return np.zeros(0, np.int64) if old is new else None
     if new.reached is not None and new.base_key == old.key:
         return new.reached
     if old.reached is not None and old.base_key == new.key:
