@@ -196,8 +196,18 @@ def may_move(edit: Edit, points: SurfacePoints, surface: Surface) -> np.ndarray 
     centre, radius = footprint(edit, surface)
     if not np.isfinite(radius):
         return None
-    d = points.p - centre
-    return np.flatnonzero(np.einsum("ij,ij->i", d, d) <= radius * radius)
+    return np.flatnonzero(squared_distances(points.p, centre) <= radius * radius)
+
+
+def squared_distances(p: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """``|p - centre|^2`` for each row of ``(N, 3)`` ``p``, a block of rows at a time (the
+    differences whole are 24 bytes a row: 24 MB at 1e6 vertices; each row's value is the
+    same either way)."""
+    out = np.empty(len(p))
+    for at in range(0, len(p), 1 << 16):
+        d = p[at:at + (1 << 16)] - centre
+        out[at:at + len(d)] = np.einsum("ij,ij->i", d, d)
+    return out
 
 
 def place(edit: Edit, surface: Surface) -> Placed:

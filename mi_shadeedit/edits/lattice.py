@@ -374,7 +374,10 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     faces
         ``(K,)`` faces to check.
     corners_p, corners_n
-        ``(K, 3, 3)`` the exact lookup at their corners (position, unit normal).
+        ``(K, 3, 3)`` the exact lookup at their corners (position, unit normal); or
+        ``corners_p`` a function ``corners(faces) -> (p, n)`` giving those of some of the
+        faces and ``corners_n`` None (a block of faces at a time: ~40 MB less at the peak of
+        an edit over 270,000 faces).
     evaluate
         ``evaluate(face (M,), bary (M, 3)) -> (p (M, 3), n (M, 3))``: the exact lookup at
         surface points.
@@ -400,8 +403,10 @@ def refine(faces: np.ndarray, corners_p: np.ndarray, corners_n: np.ndarray, eval
     # A block of faces at a time: the arrays of a resolution step are (faces, samples, 3).
     for at in range(0, len(faces), BLOCK):
         part = slice(at, at + BLOCK)
-        budget = _refine_block(faces[part], corners_p[part], corners_n[part], evaluate,
-                               edge[part], tol_p, max_res, budget, done, error, shared)
+        cp, cn = (corners_p(faces[part]) if callable(corners_p)
+                  else (corners_p[part], corners_n[part]))
+        budget = _refine_block(faces[part], cp, cn, evaluate, edge[part], tol_p, max_res,
+                               budget, done, error, shared)
     done_faces, done_res, done_p, done_n = done
     if not done_faces:
         out = Lattice.empty()
