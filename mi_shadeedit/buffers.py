@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ALIGN", "aligned", "aligned_empty", "dr_float", "dr_table", "dr_uint32"]
+__all__ = ["ALIGN", "aligned", "aligned_empty", "dr_float", "dr_float_as_is", "dr_table",
+           "dr_uint32"]
 
 #: Bytes that Dr.Jit's widest CPU loads span (16 doubles): arrays aligned to it load alike.
 ALIGN = 128
@@ -57,6 +58,17 @@ def dr_float(values):
     import mitsuba as mi
 
     return mi.Float(aligned(np.asarray(values, np.float32).ravel()))
+
+
+def dr_float_as_is(values: np.ndarray):
+    """``mi.Float`` of an :func:`aligned` float32 array, without another copy: the caller
+    hands it over and never writes into it again (it may keep it, to read)."""
+    import mitsuba as mi
+
+    if values.dtype != np.float32 or not values.flags.c_contiguous \
+            or values.ctypes.data % ALIGN:
+        raise ValueError("dr_float_as_is takes an aligned contiguous float32 array")
+    return mi.Float(values.reshape(-1))
 
 
 def dr_uint32(values):

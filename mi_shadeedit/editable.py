@@ -16,7 +16,7 @@ import mitsuba as mi
 import numpy as np
 
 from .bsdf import EDITED_ATTRIBUTE, NORMAL_ATTRIBUTE, POSITION_ATTRIBUTE
-from .buffers import dr_float, dr_uint32
+from .buffers import aligned, dr_float, dr_float_as_is, dr_uint32
 from .edits import Drag, Edits, LookupField
 from .edits.field import changed_rows
 from .edits.lattice import Lattice
@@ -401,7 +401,7 @@ class EditableMesh(EditableShape):
         rest = self.field.rest.p
         if self._last is None:
             self._last = self.field.state((), self.edits.mode)
-            self._world = (self._own_position.copy(), self._own_normal.copy())
+            self._world = (self._own_position, self._own_normal)  # copied when written
             self._moved = np.zeros(len(rest), bool)
         # Which rows to rewrite: from how the two states were made (a drag in progress: the
         # vertices either move reached), else by comparing every row.
@@ -410,8 +410,11 @@ class EditableMesh(EditableShape):
             p, n = state.p, state.n
             last_p, last_n = self._last.p, self._last.n
             rows = np.flatnonzero(np.any(p != last_p, axis=1) | np.any(n != last_n, axis=1))
-        p_world, n_world = self._world
         if len(rows):
+            # A fresh aligned copy of what Dr.Jit reads, the rows rewritten, handed to it as
+            # it is: the arrays it reads are the only copy kept (no mirror beside them: 24 MB
+            # at 1e6 vertices), and are never written once handed.
+            p_world, n_world = (aligned(a) for a in self._world)
             # Vertices back at rest get the shape's own values bit for bit. (The rows only:
             # a state may hold only those, on its base's values.)
             p_rows, n_rows = state.take(rows)
@@ -422,8 +425,9 @@ class EditableMesh(EditableShape):
             if len(back):
                 p_world[back] = self._own_position[back]
                 n_world[back] = self._own_normal[back]
-            params[self.key_normal] = dr_float(n_world)
-            params[self.key_position] = dr_float(p_world)
+            params[self.key_normal] = dr_float_as_is(n_world)
+            params[self.key_position] = dr_float_as_is(p_world)
+            self._world = (p_world, n_world)
             changed = rows[moved != self._moved[rows]]
             self._moved[rows] = moved
             if len(changed):
