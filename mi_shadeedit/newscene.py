@@ -229,8 +229,9 @@ def scene_xml(mesh_file: str, shape_id: str, kind: str, positions: np.ndarray,
     <shape type="{kind}" id={quoteattr(shape_id)}>
         <string name="filename" value={quoteattr(mesh_file)}/>
         <bsdf type="shadeedit">
-            <float name="kd" value="$kd"/>
-            <float name="ks" value="$ks"/>
+            <!-- A grey (kd=0.6) or a colour (kd=0.8,0.3,0.2). -->
+            <rgb name="kd" value="$kd"/>
+            <rgb name="ks" value="$ks"/>
             <float name="exponent" value="$n"/>
             <string name="normalization" value="$normalization"/>
         </bsdf>

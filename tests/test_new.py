@@ -114,6 +114,25 @@ def test_a_scene_takes_edits(tmp_path, capsys):
     assert code == 0 and out.is_file(), err
 
 
+def test_its_material_takes_a_grey_or_a_colour(tmp_path, capsys):
+    # -D kd=0.6 is the default's grey to the bit; kd and ks as colours tint what each lights.
+    p, f, _ = lumpy_sphere(3)
+    write_obj(tmp_path / "blob.obj", p, f)
+    scene = tmp_path / "blob.xml"
+    _new(capsys, tmp_path / "blob.obj", scene)
+    _, hit = positions(se.Session(scene))
+    grey = se.Session(scene).render(spp=4)
+    assert np.array_equal(se.Session(scene, kd=0.6, ks=0.4).render(spp=4), grey)
+    red = se.Session(scene, kd="0.8, 0.1, 0.1", ks=0).render(spp=4)
+    r, g, b = (red[..., c][hit] for c in range(3))
+    assert r.mean() > 4 * g.mean() and np.allclose(g, b)
+    blue = se.Session(scene, kd=0, ks="0, 0, 0.9").render(spp=4)  # only the highlight
+    assert blue[..., 2].max() > 0.2 and blue[..., :2].max() == 0
+    code, _, err = _run(["render", str(scene), "-D", "kd=1,2", "-o",
+                         str(tmp_path / "x.png")], capsys)
+    assert code != 0 and "kd=1,2" in err and len(err.strip().splitlines()) == 1
+
+
 def test_an_existing_scene_needs_force(tmp_path, capsys):
     p, f, _ = lumpy_sphere(2)
     write_obj(tmp_path / "m.obj", p, f)
