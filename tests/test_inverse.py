@@ -465,7 +465,7 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
         inv.solve(s, [np.zeros((R, R, 3))])
     with pytest.raises(ShadeEditError, match="finite"):  # a NaN target would solve to NaN
         inv.solve(s, [inv.Target(np.full((R, R, 3), np.nan), cam)])
-    with pytest.raises(ShadeEditError, match=r"targets\[0\] weight"):
+    with pytest.raises(ShadeEditError, match="Target weight"):  # refused when made
         inv.solve(s, [inv.Target(np.zeros((R, R, 3)), cam, weight=-1)])
     assert s.edit_count == 0
     ball = se.Session(_ball_scene(tmp_path), width=R, height=R)

@@ -166,6 +166,45 @@ CASES = [
 ]
 
 
+#: Bad fields a Target or Strokes refuses when it is made, before any solve (the scene is
+#: not needed to see them): (what, the message, the constructor call).
+MADE = [
+    ("two channels", "Target image must be (H, W, 3)",
+     lambda: inv.Target(np.zeros((R, R, 2)))),
+    ("NaN image", "Target image must be finite", lambda: inv.Target(np.full((R, R), np.nan))),
+    ("mask of another size", f"Target mask must be (H, W) = ({R}, {R})",
+     lambda: inv.Target(np.zeros((R, R, 3)), mask=np.ones((R, R + 1)))),
+    ("outside unknown", "Target outside must be None or 'unchanged'",
+     lambda: inv.Target(np.zeros((R, R, 3)), outside="rest")),
+    ("weight 0", "Target weight must be finite and > 0",
+     lambda: inv.Target(np.zeros((R, R, 3)), weight=0)),
+    ("light zero", "Target light must be a non-zero direction",
+     lambda: inv.Target(np.zeros((R, R, 3)), light=(0, 0, 0))),
+    ("sensor a string", "Target sensor must be a Mitsuba sensor",
+     lambda: inv.Target(np.zeros((R, R, 3)), "camera")),
+    ("strokes without a mask", "Strokes needs a mask", lambda: inv.Strokes(None)),
+    ("stroke sign 2", "Strokes stroke sign must be -1, 0 or 1",
+     lambda: inv.Strokes(np.ones((R, R)), sign=2)),
+    ("stroke value of a wrong shape", "Strokes stroke value must be",
+     lambda: inv.Strokes(np.ones((R, R)), value=np.ones((3, 5)))),
+]
+
+
+@pytest.mark.parametrize("name, message, make", MADE, ids=[c[0] for c in MADE])
+def test_a_target_refuses_a_bad_field_when_it_is_made(name, message, make):
+    with pytest.raises(ShadeEditError, match=re.escape(message)):
+        make()
+
+
+def test_a_target_changed_after_it_was_made_is_checked_again(world):
+    s, cam, image, _ = world
+    target = inv.Target(image, cam)
+    target.weight = -1
+    with pytest.raises(ShadeEditError, match=re.escape("targets[0] weight must be finite")):
+        inv.solve(s, [target], iterations=2, progress=False)
+    assert s.edit_count == 0
+
+
 @pytest.mark.parametrize("name, message, targets, kwargs", CASES, ids=[c[0] for c in CASES])
 def test_a_bad_input_is_a_shade_edit_error_and_changes_nothing(world, name, message, targets,
                                                                  kwargs):

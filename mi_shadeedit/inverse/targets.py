@@ -1,7 +1,8 @@
 """What the user asks for: target images and painted strokes, checked and prepared as views.
 
 A :class:`Target` is an image of how the object should look; :class:`Strokes` are painted in
-image space ("highlight here", "darker here"). :func:`prepare` checks every field (a
+image space ("highlight here", "darker here"). Each checks its own fields when made, and
+:func:`prepare` checks every field again and what needs the scene (a
 :class:`~mi_shadeedit.errors.ShadeEditError` naming it) and turns each into a :class:`View`:
 a sensor, what it wants, which pixels count, and its loss (:meth:`View.loss`).
 """
@@ -53,6 +54,9 @@ class Target:
     light: tuple[float, float, float] | None = None
     outside: str | None = None
 
+    def __post_init__(self):
+        _own_fields(self, "Target")  # what needs no scene, checked when made
+
 
 @checked_calls
 @dataclass
@@ -83,6 +87,9 @@ class Strokes:
     sensor: mi.Sensor | None = None
     weight: float = 1.0
     light: tuple[float, float, float] | None = None
+
+    def __post_init__(self):
+        _own_fields(self, "Strokes")
 
 
 @dataclass
@@ -188,16 +195,62 @@ def _mask(value, name: str, hw: tuple[int, int]) -> np.ndarray:
     return m
 
 
-def _sensor(session, sensor, hw: tuple[int, int], name: str) -> mi.Sensor:
+def _sensor(session, sensor, hw: tuple[int, int], name: str) -> mi.Sensor | None:
+    """The sensor checked against the image's size (None given: the session's camera at that
+    size; with no session, None)."""
     h, w = hw
     if sensor is None:
-        return session.camera((w, h))
+        return None if session is None else session.camera((w, h))
     if not isinstance(sensor, mi.Sensor):
         raise ShadeEditError(f"{name} sensor must be a Mitsuba sensor, got {type(sensor).__name__}")
     size = tuple(int(v) for v in sensor.film().crop_size())
     if size != (w, h):
         raise ShadeEditError(f"{name} is {w}x{h} but its sensor renders {size[0]}x{size[1]}")
     return sensor
+
+
+def _own_fields(target, name: str) -> tuple:
+    """Check what a :class:`Target` or :class:`Strokes` says on its own (not what needs
+    the scene: its light, what its sensor sees): ``(want, mask, hw, value)``, checked."""
+    want = value = None
+    if isinstance(target, Target):
+        want = _image(target.image, f"{name} image")
+        hw = want.shape[:2]
+        mask = None if target.mask is None else _mask(target.mask, f"{name} mask", hw)
+        if target.outside not in (None, "unchanged"):
+            raise ShadeEditError(
+                f"{name} outside must be None or 'unchanged', got {target.outside!r}")
+        if target.outside is not None and mask is None:
+            raise ShadeEditError(f"{name} outside={target.outside!r} needs a mask")
+    else:
+        if target.mask is None:
+            label = name if name == "Strokes" else f"{name} (Strokes)"
+            raise ShadeEditError(f"{label} needs a mask of the painted pixels")
+        mask = _numbers(target.mask, f"{name} stroke mask")
+        if mask.ndim != 2 or min(mask.shape) < 1:
+            raise ShadeEditError(f"{name} stroke mask must be (H, W), got {mask.shape}")
+        hw = mask.shape
+        sign = target.sign
+        if isinstance(sign, bool) or sign not in (-1, 0, 1):
+            raise ShadeEditError(f"{name} stroke sign must be -1, 0 or 1, got {sign!r}")
+        if target.value is None and sign == 0:
+            raise ShadeEditError(f"{name}: strokes with sign 0 need a value")
+        if target.value is not None:
+            value = _numbers(target.value, f"{name} stroke value")
+            if value.ndim == 2:
+                value = value[..., None]
+            h, w = hw
+            try:
+                value = np.broadcast_to(value, (h, w, 3) if value.ndim == 3 else (3,)).copy()
+            except ValueError:
+                raise ShadeEditError(
+                    f"{name} stroke value must be a number, RGB or a ({h}, {w}[, 3]) image,"
+                    f" got shape {value.shape}") from None
+    _sensor(None, target.sensor, hw, name)
+    if target.light is not None:
+        _light(target.light, name, True)
+    _weight(target.weight, f"{name} weight")
+    return want, mask, hw, value
 
 
 def _light(value, name: str, has_light: bool) -> np.ndarray | None:
@@ -214,25 +267,11 @@ def _light(value, name: str, has_light: bool) -> np.ndarray | None:
 def prepare(session, target, editable, has_light: bool, index: int = 0) -> View:
     """Check one :class:`Target` or :class:`Strokes` and prepare it as a :class:`View`."""
     name = f"targets[{index}]"
-    if isinstance(target, Target):
-        want = _image(target.image, f"{name} image")
-        hw = want.shape[:2]
-        mask = None if target.mask is None else _mask(target.mask, f"{name} mask", hw)
-        if target.outside not in (None, "unchanged"):
-            raise ShadeEditError(
-                f"{name} outside must be None or 'unchanged', got {target.outside!r}")
-        if target.outside is not None and mask is None:
-            raise ShadeEditError(f"{name} outside={target.outside!r} needs a mask")
-    elif isinstance(target, Strokes):
-        if target.mask is None:
-            raise ShadeEditError(f"{name} (Strokes) needs a mask of the painted pixels")
-        mask = _numbers(target.mask, f"{name} stroke mask")
-        if mask.ndim != 2 or min(mask.shape) < 1:
-            raise ShadeEditError(f"{name} stroke mask must be (H, W), got {mask.shape}")
-        hw = mask.shape
-    else:
+    if not isinstance(target, Target | Strokes):
         raise ShadeEditError(
             f"{name} must be a Target or Strokes, got {type(target).__name__}")
+    # Again: its fields may have been set since it was made.
+    want, mask, hw, value = _own_fields(target, name)
     sensor = _sensor(session, target.sensor, hw, name)
     light = _light(target.light, name, has_light)
     weight = _weight(target.weight, f"{name} weight")
@@ -246,27 +285,11 @@ def prepare(session, target, editable, has_light: bool, index: int = 0) -> View:
         return View(sensor, "image", cover, weights, want, weight=weight, light=light,
                     mask=mask, outside=target.outside)
 
-    sign = target.sign
-    if isinstance(sign, bool) or sign not in (-1, 0, 1):
-        raise ShadeEditError(f"{name} stroke sign must be -1, 0 or 1, got {sign!r}")
-    if target.value is None and sign == 0:
-        raise ShadeEditError(f"{name}: strokes with sign 0 need a value")
     weights = mask * (cover > 0)
     if not weights.sum() > 0:
         raise ShadeEditError(f"{name}: the strokes paint no pixel of shape {editable.id!r}")
-    value = None
-    if target.value is not None:
-        value = _numbers(target.value, f"{name} stroke value")
-        if value.ndim == 2:
-            value = value[..., None]
-        h, w = hw
-        try:
-            value = np.broadcast_to(value, (h, w, 3) if value.ndim == 3 else (3,)).copy()
-        except ValueError:
-            raise ShadeEditError(
-                f"{name} stroke value must be a number, RGB or a ({h}, {w}[, 3]) image, got"
-                f" shape {value.shape}") from None
-    return View(sensor, "strokes", cover, weights, None, value, int(sign), weight, light)
+    return View(sensor, "strokes", cover, weights, None, value, int(target.sign), weight,
+                light)
 
 
 def prepare_all(session, targets, editable, has_light: bool) -> list[View]:
