@@ -529,8 +529,12 @@ class EditableMesh(EditableShape):
             from scipy.sparse import csr_array
 
             n_faces = len(self.faces)
+            # int32 corners where they fit (a mesh surface's faces are int64: scipy would
+            # keep int64 indices, 53 MB and not 27 at 1e6 vertices).
+            index = np.int32 if max(len(self.rest), 3 * n_faces) < 2**31 else np.int64
             at = csr_array((np.ones(3 * n_faces, bool),
-                            (self.faces.ravel(), np.repeat(np.arange(n_faces, dtype=np.int32), 3))),
+                            (self.faces.ravel().astype(index, copy=False),
+                             np.repeat(np.arange(n_faces, dtype=index), 3))),
                            shape=(len(self.rest), n_faces))
             self._vertex_faces = (at.indices, at.indptr)
         from .geometry.topology import _ranges

@@ -276,6 +276,20 @@ def test_a_new_state_is_made_with_only_its_base_whole(monkeypatch):
     assert any(whole for whole, _ in seen)
 
 
+@pytest.mark.parametrize("scene", ["sphere", "knot_torus"])
+def test_the_faces_at_vertices_are_every_face_using_them(scene):
+    # The vertex-to-faces map (int32 where it fits, also for a mesh surface's int64 faces)
+    # finds exactly the faces a brute-force pass over every face finds.
+    s = se.Session(scene, width=16, height=16)
+    m = s.editable()
+    rng = np.random.default_rng(1)
+    for count in (1, 7, 200):
+        vertices = np.unique(rng.integers(len(m.rest), size=count))
+        brute = np.flatnonzero(np.isin(m.faces, vertices).any(axis=1))
+        assert np.array_equal(m._faces_of(vertices), brute)
+    assert m._vertex_faces[0].dtype == np.int32
+
+
 def test_a_mesh_keeps_one_copy_of_its_equal_vertex_arrays():
     # The world positions and normals as Mitsuba holds them, the attributes as added, and
     # the rest pose are the same values: one array each (12 MB a copy at 1e6 vertices), and
