@@ -37,9 +37,17 @@ def __getattr__(name):
 
         return Session
     if name == "Editor":  # the Jupyter editor: needs the `editor` extra (anywidget)
-        from .widget import Editor
+        from .errors import MissingExtra, MissingExtraAttribute
 
+        try:
+            from .widget import Editor
+        except MissingExtra as e:
+            raise MissingExtraAttribute(str(e)) from None
         return Editor
+    if name == "write_image":
+        from .fileio import write_image
+
+        return write_image
     if name in ("load_file", "load_dict"):
         from . import loading
 
@@ -71,4 +79,5 @@ __all__ = [
     "load_file",
     "register",
     "set_variant",
+    "write_image",
 ]

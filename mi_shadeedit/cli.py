@@ -120,10 +120,27 @@ def _check_not_black(session, image, background) -> None:
     if background is not None or scene is None or not len(scene.emitters()):
         return
     if not (image > 0).any():
+        if not _sees_an_object(session):
+            raise ShadeEditError(
+                "the render is black everywhere: the camera sees no object (none in view, or"
+                " every shape has no area); nothing was written")
         raise ShadeEditError(
             "the render is black everywhere although the scene has lights (check the light's"
             " direction and strength); nothing was written"
         )
+
+
+def _sees_an_object(session) -> bool:
+    """Whether any camera ray of the scene's own sensor hits a shape (one sample a pixel)."""
+    import mitsuba as mi
+    import numpy as np
+
+    sensor = getattr(session, "sensor", None)
+    if sensor is None:
+        return True
+    depth = mi.load_dict({"type": "aov", "aovs": "d:depth"})
+    return bool((np.array(mi.render(session.scene, sensor=sensor, integrator=depth,
+                                    spp=1)) > 0).any())
 
 
 def _spp_for(session, spp: int | None) -> int | None:

@@ -10,6 +10,11 @@ class MissingExtra(ShadeEditError):
     message names the extra to install."""
 
 
+class MissingExtraAttribute(MissingExtra, AttributeError):
+    """:class:`MissingExtra` for a package attribute (``mi_shadeedit.Editor``): an
+    AttributeError too, so that ``hasattr`` says False instead of raising."""
+
+
 #: Set by :func:`sigint_handler`. Mitsuba runs Python plugins from C++ while it loads a
 #: scene, and a KeyboardInterrupt raised in one came back as a load error naming it, or not
 #: at all (a Ctrl-C lost: the command ran to its end); long work checks this as well.

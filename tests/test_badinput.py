@@ -207,7 +207,15 @@ CLI_CASES: dict[str, Case] = {
     # -------------------------------------------------------- degenerate scenes
     "light direction zero": Case(render("-D", "light=0,0,0"), "direction"),
     "light direction nan": Case(render("-D", "light=nan,0,0"), "direction"),
-    "light strength zero": Case(render("-D", "irradiance=0"), "black"),
+    "light strength zero": Case(render("-D", "irradiance=0"), "check the light"),
+    # Every triangle of the mesh at one point: no light to blame (it used to say so).
+    "a mesh of no area": Case(
+        ["render", "{d}/flat.xml", *FAST, "-o", "{d}/out.png"], "the camera sees no object",
+        {"flat.xml": SPHERE_XML.read_text().replace("meshes/uvsphere.ply", "point.ply"),
+         "point.ply": "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+                      "property float y\nproperty float z\nelement face 1\n"
+                      "property list uchar int vertex_indices\nend_header\n"
+                      "0 0 0\n0 0 0\n0 0 0\n3 0 1 2\n"}),
     "light strength negative": Case(render("-D", "irradiance=-1"), "irradiance must be"),
     # A value Mitsuba refuses: the message names the parameter as given, not only Mitsuba's.
     "exponent negative": Case(render("-D", "n=-5"), "from the scene parameter n=-5"),

@@ -95,6 +95,7 @@ def test_mesh_is_outward_and_has_the_lookup_attribute(tmp_path):
 def test_the_mesh_generator_command_refuses_what_it_cannot_do(tmp_path, capsys):
     from mi_shadeedit.geometry.generate import main
 
+    (tmp_path / "folder.ply").mkdir()  # a folder where the file would go
     out = tmp_path / "lumpy.ply"
     assert main(["lumpy_sphere", str(out), "subdivisions=1"]) == 0 and out.stat().st_size
     for argv, said in (
@@ -107,6 +108,12 @@ def test_the_mesh_generator_command_refuses_what_it_cannot_do(tmp_path, capsys):
         (["lumpy_sphere", str(out), "subdivisions=-1"],
          "subdivisions must be an integer from 0 to 10, got -1"),
         (["two_parts", str(out), "subdivisions=1.5"], "got 1.5"),
+        # It used to say only "'int' object is not iterable"; a missing folder, a traceback.
+        (["torus", str(out), "segments=2"],
+         "torus needs segments as two whole numbers, e.g. segments=(96,48), got 2"),
+        (["knot", str(out), "segments=(64,4.5)"], "knot needs segments as two whole numbers"),
+        (["torus", str(tmp_path / "missing" / "t.ply")], "the output's folder does not exist"),
+        (["torus", str(tmp_path / "folder.ply")], "cannot write"),
     ):
         assert main(argv) == 2
         err = capsys.readouterr().err

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import mitsuba as mi
+import numpy as np
 import pytest
 from conftest import SPHERE_XML
 
@@ -167,3 +168,30 @@ def test_the_same_calls_done_right_work(session, tmp_path):
     assert math.isfinite(se.Edits().lookup([[0, 0, 1]])[0][2])
     session.undo()
     assert session.edit_count == 0
+
+
+def test_the_editor_without_its_extra_is_a_missing_attribute(monkeypatch):
+    # hasattr() says False (it raised the MissingExtra), and the attribute still says
+    # what to install.
+    import sys
+
+    from mi_shadeedit.errors import MissingExtra
+
+    monkeypatch.setitem(sys.modules, "anywidget", None)  # as if not installed
+    monkeypatch.delitem(sys.modules, "mi_shadeedit.widget", raising=False)
+    assert not hasattr(se, "Editor")
+    with pytest.raises(MissingExtra, match="editor"):
+        se.Editor  # noqa: B018
+
+
+def test_write_image_writes_png_and_exr_and_refuses_nan(tmp_path):
+    image = np.zeros((4, 6, 3), np.float32)
+    image[1, 2] = (0.5, 0.25, 1.0)
+    se.write_image(tmp_path / "a.exr", image)
+    assert np.array_equal(np.array(mi.Bitmap(str(tmp_path / "a.exr")))[..., :3], image)
+    se.write_image(tmp_path / "a.png", image)
+    assert np.array(mi.Bitmap(str(tmp_path / "a.png"))).shape[:2] == (4, 6)
+    image[0, 0] = np.nan
+    with pytest.raises(se.ShadeEditError, match="NaN"):
+        se.write_image(tmp_path / "b.png", image)
+    assert not (tmp_path / "b.png").exists()

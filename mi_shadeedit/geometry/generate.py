@@ -66,6 +66,18 @@ def _grid_faces(n_rings: int, n_around: int, flip: bool = False) -> np.ndarray:
     return tri.reshape(-1, 3).astype(np.int64)
 
 
+def _pair(segments, name: str) -> tuple[int, int]:
+    """``segments`` as two whole numbers (a clear refusal otherwise)."""
+    try:
+        n_a, n_b = segments
+        if not all(float(v).is_integer() for v in (n_a, n_b)):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise ShadeEditError(f"{name} needs segments as two whole numbers, e.g."
+                             f" segments=(96,48), got {segments!r}") from None
+    return int(n_a), int(n_b)
+
+
 def torus(
     major: float = 1.0, minor: float = 0.4, segments: tuple[int, int] = (96, 48)
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -77,7 +89,7 @@ def torus(
     with ``u = 2 pi i / segments[0]`` around the z axis and ``v = 2 pi j / segments[1]``
     around the tube. ``R = major``, ``r = minor``; needs ``0 < minor < major``.
     """
-    n_u, n_v = (int(s) for s in segments)
+    n_u, n_v = _pair(segments, "torus")
     if not (0 < minor < major) or n_u < 3 or n_v < 3:
         raise ShadeEditError("torus needs 0 < minor < major and at least 3 segments each way")
     u = 2 * np.pi * np.arange(n_u) / n_u
@@ -160,7 +172,7 @@ def knot(
     twist; closed by spreading the holonomy evenly). The vertex normals are the exact normals of
     the pipe surface: the unit offset from the centre line.
     """
-    n_t, n_a = (int(s) for s in segments)
+    n_t, n_a = _pair(segments, "knot")
     if math.gcd(int(p), int(q)) != 1 or n_t < 3 or n_a < 3 or not tube > 0:
         raise ShadeEditError("knot needs coprime p, q, tube > 0 and at least 3 segments each way")
     t = 2 * np.pi * np.arange(n_t) / n_t
@@ -531,6 +543,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"generate {argv[0]}: the output must be a .ply or .obj file, got {out!r}",
               file=sys.stderr)
         return 2
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder):
+        print(f"generate {argv[0]}: the output's folder does not exist: {folder}",
+              file=sys.stderr)
+        return 2
     kwargs = {}
     try:
         for arg in argv[2:]:
@@ -551,10 +568,14 @@ def main(argv: list[str] | None = None) -> int:
     except (ShadeEditError, TypeError) as e:
         print(f"generate {argv[0]}: {e}", file=sys.stderr)
         return 2
-    if out.lower().endswith(".obj"):
-        write_obj(out, positions, faces, normals)
-    else:
-        write_ply(out, positions, faces, normals)
+    try:
+        if out.lower().endswith(".obj"):
+            write_obj(out, positions, faces, normals)
+        else:
+            write_ply(out, positions, faces, normals)
+    except OSError as e:  # a folder by that name, no permission, a full disk
+        print(f"generate {argv[0]}: cannot write {out}: {e.strerror or e}", file=sys.stderr)
+        return 2
     print(f"{out}: {len(positions)} vertices, {len(faces)} triangles")
     return 0
 
