@@ -161,6 +161,17 @@ def test_paper_mode_drags_default_to_the_papers_kernel():
     assert t.drag((0, -1, 0), tuple(_unit((0.2, -1, 0))), kernel="inverse").kernel == "inverse"
 
 
+def _random_drags(p, surface, count: int, seed: int) -> list:
+    """``count`` short drags from random vertices of ``p``, radii 0.15-0.4."""
+    rng = np.random.default_rng(seed)
+    drags = []
+    for _ in range(count):
+        a = p[rng.integers(len(p))]
+        b = surface.project_np((a + rng.normal(scale=0.06, size=3))[None])[0]
+        drags.append(se.Drag(a, b, radius=float(rng.uniform(0.15, 0.4))))
+    return drags
+
+
 def test_stacks_kept_as_rows_come_back_bit_for_bit():
     # Older kept stacks are stored as the rows where they differ from a whole neighbour;
     # undoing, redoing and branching must give exactly the lookup of a field that keeps
@@ -174,12 +185,7 @@ def test_stacks_kept_as_rows_come_back_bit_for_bit():
     rows = LookupField(surface, surface.vertex_points(), surface.normals, f)
     whole = LookupField(surface, surface.vertex_points(), surface.normals, f)
     whole.WHOLE_STATES = whole.WHOLE_WHILE_EXTENDING = whole.CACHED_STATES
-    rng = np.random.default_rng(2)
-    drags = []
-    for _ in range(7):
-        a = p[rng.integers(len(p))]
-        b = surface.project_np((a + rng.normal(scale=0.06, size=3))[None])[0]
-        drags.append(se.Drag(a, b, radius=float(rng.uniform(0.15, 0.4))))
+    drags = _random_drags(p, surface, 7, seed=2)
     history = [drags[:k] for k in range(1, 8)] + [drags[:k] for k in (6, 5, 4, 3, 5, 7, 2)]
     history += [[*drags[:3], drags[6]], drags[:4]]  # a branch, then back
     stored_as_rows = lattice_parts = 0
@@ -221,12 +227,7 @@ def test_states_made_in_their_bases_arrays_keep_every_value(mesh):
         points = SurfacePoints(p)
     lent = LookupField(surface, points, n, f)
     whole = LookupField(surface, points, n, f)
-    rng = np.random.default_rng(5)
-    drags = []
-    for _ in range(6):
-        a = p[rng.integers(len(p))]
-        b = surface.project_np((a + rng.normal(scale=0.06, size=3))[None])[0]
-        drags.append(se.Drag(a, b, radius=float(rng.uniform(0.15, 0.4))))
+    drags = _random_drags(p, surface, 6, seed=5)
     history = [drags[:k] for k in range(1, 7)] + [drags[:k] for k in (5, 3, 4, 6, 2)]
     history += [[*drags[:2], drags[5]], drags[:3]]  # a branch, then back
     every = np.arange(len(p))
