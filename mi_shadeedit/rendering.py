@@ -47,13 +47,19 @@ def _pixels(sensor) -> int:
 
 def pass_sizes(spp: int, pixels: int) -> list[int]:
     """Samples per pixel of each pass: 1, then the largest power of two P with
-    ``P * pixels <= PASS_SAMPLES`` (at least 1), the last pass what is left."""
+    ``P * pixels <= PASS_SAMPLES`` (at least 1), then what is left as falling powers of two.
+
+    Every pass is a power of two: Mitsuba's film adds a pixel's samples with atomics, and
+    where a pass's samples of one pixel are not a power of two (15, 17) they straddle the
+    threads' blocks of lanes, so the last bit of a few pixels changed from run to run."""
     if spp <= 1:
         return [spp]
     per_pass = max(1, PASS_SAMPLES // max(pixels, 1))
     per_pass = 1 << (per_pass.bit_length() - 1)
     rest = spp - 1
-    return [1] + [per_pass] * (rest // per_pass) + ([rest % per_pass] if rest % per_pass else [])
+    left = rest % per_pass
+    tail = [1 << b for b in range(left.bit_length() - 1, -1, -1) if left >> b & 1]
+    return [1] + [per_pass] * (rest // per_pass) + tail
 
 
 class _Progress:

@@ -404,8 +404,25 @@ def test_pass_sizes(spp, pixels):
     sizes = rendering.pass_sizes(spp, pixels)
     assert sum(sizes) == spp and sizes[0] == 1 and all(n >= 1 for n in sizes)
     assert all(n * pixels <= max(rendering.PASS_SAMPLES, pixels) for n in sizes)
-    body = sizes[1:-1]
-    assert all(n == body[0] and n & (n - 1) == 0 for n in body)  # equal powers of two
+    assert all(n & (n - 1) == 0 for n in sizes)  # powers of two (see pass_sizes)
+    body = [n for n in sizes[1:] if n == max(sizes[1:])]
+    tail = sizes[1 + len(body):]
+    assert sizes[1:1 + len(body)] == body  # equal passes of the largest size first
+    assert tail == sorted(set(tail), reverse=True)  # then each smaller power once
+
+
+def test_a_render_in_passes_is_the_same_to_the_last_bit_every_time():
+    # 16 spp at 128 x 96 used to render as passes of 1 and 15: the 15 samples of a pixel
+    # straddled the threads' blocks, and 3-9 pixels' last bit changed from run to run.
+    from conftest import SPHERE_XML
+
+    import mi_shadeedit as se
+
+    s = se.Session(SPHERE_XML, width=128, height=96)
+    for spp in (15, 16, 17):
+        first = s.render(spp=spp, passes=True)
+        for _ in range(3):
+            assert np.array_equal(s.render(spp=spp, passes=True), first), spp
 
 
 def test_a_ctrl_c_that_native_code_swallowed_still_stops_the_command(monkeypatch):
