@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["ALIGN", "aligned", "aligned_empty", "dr_float", "dr_float_as_is", "dr_table",
-           "dr_uint32"]
+           "dr_uint32", "host_view"]
 
 #: Bytes that Dr.Jit's widest CPU loads span (16 doubles): arrays aligned to it load alike.
 ALIGN = 128
@@ -76,3 +76,29 @@ def dr_uint32(values):
     import mitsuba as mi
 
     return mi.UInt32(aligned(np.asarray(values, np.uint32).ravel()))
+
+
+def host_view(values, dtype, width: int) -> np.ndarray:
+    """The values of an evaluated Dr.Jit array as a read-only ``(N, width)`` numpy array.
+
+    On the CPU this is Dr.Jit's own memory (no copy: a mesh's positions, normals and faces
+    are 48 bytes a vertex that Mitsuba holds anyway), kept alive by the view; from a GPU it
+    is a copy. ``dtype`` may reinterpret an unsigned integer array as the signed one of the
+    same width (faces: uint32 as int32), else it converts; a value that does not fit is a
+    ValueError, never a wrapped index.
+    """
+    # A handle of our own on the same memory: what ``mi.traverse`` gives refers to the
+    # shape's member, which a later ``params[key] = ...`` reassigns, freeing that memory
+    # under a view of it. (A write through the shape's handle copies first: Dr.Jit copies a
+    # variable that has other references before it scatters into it.)
+    out = np.asarray(type(values)(values) if hasattr(values, "index") else values)
+    dtype = np.dtype(dtype)
+    if out.dtype != dtype:
+        if dtype.kind == "i" and out.size and int(out.max()) > np.iinfo(dtype).max:
+            raise ValueError(f"host_view: values up to {int(out.max())} do not fit {dtype}")
+        same_width = (out.dtype.kind == "u" and dtype.kind == "i"
+                      and out.dtype.itemsize == dtype.itemsize)
+        out = out.view(dtype) if same_width else out.astype(dtype)
+    out = out.reshape(-1, width)
+    out.flags.writeable = False
+    return out

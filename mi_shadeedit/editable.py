@@ -16,7 +16,7 @@ import mitsuba as mi
 import numpy as np
 
 from .bsdf import EDITED_ATTRIBUTE, NORMAL_ATTRIBUTE, POSITION_ATTRIBUTE
-from .buffers import aligned, dr_float, dr_float_as_is, dr_uint32
+from .buffers import aligned, dr_float, dr_float_as_is, dr_uint32, host_view
 from .edits import Drag, Edits, LookupField
 from .edits.field import changed_rows
 from .edits.lattice import Lattice
@@ -260,12 +260,14 @@ class EditableMesh(EditableShape):
         self.key_edited = f"{prefix}{EDITED_ATTRIBUTE}"
         # World positions as Mitsuba holds them (float32; 12 MB at 1e6 vertices): float64
         # where arithmetic needs them, which holds the same values.
-        world32 = np.array(params[f"{prefix}vertex_positions"], np.float32).reshape(-1, 3)
+        # (Read-only views of Mitsuba's own buffers on the CPU: positions, normals and faces
+        # are 48 bytes a vertex that it holds anyway.)
+        world32 = host_view(params[f"{prefix}vertex_positions"], np.float32, 3)
         world = world32.astype(np.float64)
         # int32 (24 MB at 1e6 vertices, not 48): the index arithmetic that could overflow it
         # (edge keys) widens first; a mesh surface keeps checked int64 copies of its own.
-        self.faces = np.array(params[f"{prefix}faces"],
-                              np.int32 if len(world32) < 2**31 else np.int64).reshape(-1, 3)
+        self.faces = host_view(params[f"{prefix}faces"],
+                               np.int32 if len(world32) < 2**31 else np.int64, 3)
         if f"{prefix}vertex_normals" in params and shape.has_vertex_normals():
             n_world = np.array(params[f"{prefix}vertex_normals"], np.float64).reshape(-1, 3)
         else:
@@ -277,7 +279,8 @@ class EditableMesh(EditableShape):
                              else _normalize(n_world @ self.to_world[:3, :3]))
         #: World normals as Mitsuba loaded them from the file (another renderer loading the
         #: file gets these: a baked normal map is relative to their frame).
-        self.loaded_normals = None if n_world is None else n_world.astype(np.float32)
+        self.loaded_normals = (None if n_world is None
+                               else host_view(params[f"{prefix}vertex_normals"], np.float32, 3))
         if (n_world is not None and "filename" in info.props and len(self.faces)
                 and file_has_normals(info.props["filename"]) is False
                 and np.isfinite(world32).all()):
@@ -299,10 +302,10 @@ class EditableMesh(EditableShape):
         # The attributes as added (the shape's own values): unmoved vertices keep them bit
         # for bit, so undoing every edit restores the unedited image exactly.
         # (One copy of arrays that hold the same values: 12 MB each at 1e6 vertices.)
-        self._own_normal = _one_copy(
-            np.array(params[self.key_normal], np.float32).reshape(-1, 3), self.loaded_normals)
-        self._own_position = _one_copy(
-            np.array(params[self.key_position], np.float32).reshape(-1, 3), world32)
+        self._own_normal = _one_copy(host_view(params[self.key_normal], np.float32, 3),
+                                     self.loaded_normals)
+        self._own_position = _one_copy(host_view(params[self.key_position], np.float32, 3),
+                                       world32)
         self._field: LookupField | None = None
         self._written: tuple | None = None
         self._moved = np.zeros(len(self.rest), bool)  # vertices whose lookup is not X

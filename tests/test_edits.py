@@ -302,6 +302,12 @@ def test_a_mesh_keeps_one_copy_of_its_equal_vertex_arrays():
     assert m._own_position is m._rest_world[0] is m._world_positions
     assert m._own_position.dtype == np.float32 and np.array_equal(m._own_position, world)
     assert m._own_normal is m.loaded_normals is m._rest_world[1]
+    # On the CPU they are Mitsuba's own buffers, not copies (48 bytes a vertex with the faces).
+    def address(key):
+        return np.asarray(s.params[prefix + key]).ctypes.data
+    assert m._own_position.ctypes.data == address("vertex_positions")
+    assert m.faces.ctypes.data == address("faces") and m.faces.dtype == np.int32
+    assert not m._own_position.flags.writeable and not m.faces.flags.writeable
     kept = m._own_position.copy(), m._own_normal.copy()
     b = np.array([0.3, -1, 0.2])
     s.drag((0, -1, 0), b / np.linalg.norm(b), radius=0.6)
