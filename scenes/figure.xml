@@ -44,7 +44,7 @@
         <string name="filename" value="meshes/figure/body_0000.ply"/>
         <bsdf type="shadeedit">
             <rgb name="kd" value="$kd, $kd, 0.8"/>
-            <float name="ks" value="$ks"/>
+            <rgb name="ks" value="$ks"/>
             <float name="exponent" value="$n"/>
             <string name="normalization" value="energy"/>
         </bsdf>

@@ -50,8 +50,8 @@
     <shape type="ply" id="sphere">
         <string name="filename" value="meshes/uvsphere.ply"/>
         <bsdf type="shadeedit">
-            <float name="kd" value="$kd"/>
-            <float name="ks" value="$ks"/>
+            <rgb name="kd" value="$kd"/>
+            <rgb name="ks" value="$ks"/>
             <float name="exponent" value="$n"/>
             <string name="normalization" value="$normalization"/>
         </bsdf>

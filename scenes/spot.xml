@@ -53,8 +53,8 @@
             <rotate z="1" angle="150"/>
         </transform>
         <bsdf type="shadeedit">
-            <float name="kd" value="$kd"/>
-            <float name="ks" value="$ks"/>
+            <rgb name="kd" value="$kd"/>
+            <rgb name="ks" value="$ks"/>
             <float name="exponent" value="$n"/>
             <string name="normalization" value="$normalization"/>
         </bsdf>

@@ -113,3 +113,28 @@ def test_background_must_be_a_colour(bad):
     s = se.Session(ROOT / "scenes" / "sphere.xml", width=8, height=8)
     with pytest.raises(se.ShadeEditError, match="background"):
         s.render(spp=1, background=bad)
+
+
+@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
+def test_scene_takes_a_colour_for_its_highlight(path):
+    # ks is an <rgb>: a grey (the default) or a colour, as `shadeedit new` scenes take it.
+    def render(ks):
+        return se.Session(path, width=32, height=32, ks=ks).render(spp=4, seed=1)
+    green = render("0, 0.9, 0") - render(0)
+    # (Where a path tracer's sampling follows ks, red and blue change by noise, which sums
+    # to about nothing; the green highlight does not.)
+    gain, others = green.sum(axis=(0, 1)), np.abs(green.sum(axis=(0, 1)))[[0, 2]]
+    assert green[..., 1].max() > 0.1 and gain[1] > 10 * others.max(), gain
+
+
+def test_a_bundled_scene_takes_a_colour_from_the_command_line(tmp_path):
+    import mitsuba as mi
+
+    from mi_shadeedit.cli import main
+
+    out = tmp_path / "red.exr"
+    assert main(["render", "sphere", "-D", "kd=0.8,0.1,0.1", "-D", "ks=0", "--spp", "2",
+                 "--resolution", "32x32", "-o", str(out)]) == 0
+    image = np.array(mi.Bitmap(str(out)))
+    lit = image[..., 0] > 0.05
+    assert lit.any() and (image[..., 0][lit] > 4 * image[..., 1][lit]).all()
