@@ -112,6 +112,10 @@ def test_the_mesh_generator_command_refuses_what_it_cannot_do(tmp_path, capsys):
         (["torus", str(out), "segments=2"],
          "torus needs segments as two whole numbers, e.g. segments=(96,48), got 2"),
         (["knot", str(out), "segments=(64,4.5)"], "knot needs segments as two whole numbers"),
+        # No cap once took the process to 24 GB (killed, no message).
+        (["torus", str(out), "segments=(1e9,3)"],
+         "torus segments=1000000000,3 make 3,000,000,000 vertices; at most 10,485,762"),
+        (["knot", str(out), "segments=(1e400,3)"], "knot needs segments as two whole numbers"),
         (["torus", str(tmp_path / "missing" / "t.ply")], "the output's folder does not exist"),
         (["torus", str(tmp_path / "folder.ply")], "cannot write"),
     ):

@@ -66,16 +66,25 @@ def _grid_faces(n_rings: int, n_around: int, flip: bool = False) -> np.ndarray:
     return tri.reshape(-1, 3).astype(np.int64)
 
 
+#: The most vertices a generated mesh has (the finest icosphere's: 10 subdivisions). A
+#: product of segments beyond it would take tens of GB before failing.
+MAX_VERTICES = 10 * 4**10 + 2
+
+
 def _pair(segments, name: str) -> tuple[int, int]:
     """``segments`` as two whole numbers (a clear refusal otherwise)."""
     try:
         n_a, n_b = segments
         if not all(float(v).is_integer() for v in (n_a, n_b)):
             raise ValueError
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ShadeEditError(f"{name} needs segments as two whole numbers, e.g."
                              f" segments=(96,48), got {segments!r}") from None
-    return int(n_a), int(n_b)
+    n_a, n_b = int(n_a), int(n_b)
+    if n_a * n_b > MAX_VERTICES:
+        raise ShadeEditError(f"{name} segments={n_a},{n_b} make {n_a * n_b:,} vertices; at"
+                             f" most {MAX_VERTICES:,} (about the finest icosphere's)")
+    return n_a, n_b
 
 
 def torus(
