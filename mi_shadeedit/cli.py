@@ -178,6 +178,17 @@ def _edit_count(session) -> int:
     return int(count)
 
 
+def check_given_once(params: dict, args) -> None:
+    """Refuse ``-D width=``/``height=``/``spp=`` beside the option that sets the same thing
+    (``--resolution``, ``--spp``): one of the two would win without a word."""
+    for names, option in ((("width", "height"), "resolution"), (("spp",), "spp")):
+        given = [name for name in names if name in params]
+        if given and getattr(args, option, None) is not None:
+            said = " and ".join(f"-D {name}=" for name in given)
+            what = "image size" if option == "resolution" else "samples per pixel"
+            raise ShadeEditError(f"both --{option} and {said} set the {what}; give one of them")
+
+
 # ------------------------------------------------------------------ commands
 def cmd_render(args) -> None:
     scene = resolve_input(args.scene, "scene file")
@@ -188,6 +199,7 @@ def cmd_render(args) -> None:
     from .session import Session
 
     params = dict(args.define or [])
+    check_given_once(params, args)
     session = Session(scene, variant=args.variant, shape=args.shape, **params)
     if edits is not None:
         session.load_edits(edits)

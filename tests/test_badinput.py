@@ -106,6 +106,11 @@ CLI_CASES: dict[str, Case] = {
          "-o", "{d}/out.png"], "image width"),
     "scene spp 0": Case(["render", SPHERE, "--resolution", "16x16", "-D", "spp=0",
                          "-o", "{d}/out.png"], "spp"),
+    # One of the two used to win without a word.
+    "resolution and D width": Case(render("-D", "width=64"),
+                                   "both --resolution and -D width= set the image size"),
+    "spp and D spp": Case(render("-D", "spp=4"),
+                          "both --spp and -D spp= set the samples per pixel"),
     "demo size 0": Case(["demo", "--size", "0", "-o", "{d}/out.png"], "size"),
     "demo size 5000": Case(["demo", "--size", "5000", "-o", "{d}/out.png"], "size"),
     "demo spp 0": Case(["demo", "--spp", "0", "-o", "{d}/out.png"], "spp"),

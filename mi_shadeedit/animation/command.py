@@ -55,7 +55,7 @@ def _meshes(values) -> tuple:
 
 
 def cmd_render_sequence(args) -> None:
-    from ..cli import _quiet_mitsuba, _spp_for
+    from ..cli import _quiet_mitsuba, _spp_for, check_given_once
     from ..scenes_path import resolve_input
     from .output import render_sequence
     from .spec import ShotSpec
@@ -64,6 +64,7 @@ def cmd_render_sequence(args) -> None:
     edits = resolve_input(args.edits, "edit file") if args.edits else None
     camera = resolve_input(args.camera, "camera path file") if args.camera else None
     params = dict(args.define or [])
+    check_given_once(params, args)
     if args.resolution is not None:
         params["width"], params["height"] = args.resolution
     frames = None if args.frames is None else tuple(parse_frames(args.frames))
