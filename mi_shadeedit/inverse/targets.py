@@ -226,17 +226,20 @@ def _own_fields(target, name: str) -> tuple:
         if target.mask is None:
             label = name if name == "Strokes" else f"{name} (Strokes)"
             raise ShadeEditError(f"{label} needs a mask of the painted pixels")
-        mask = _numbers(target.mask, f"{name} stroke mask")
+        # "Strokes mask", and "target 2 stroke mask" where the name does not say it
+        field = f"{name} " if name == "Strokes" else f"{name} stroke "
+        mask = _numbers(target.mask, f"{field}mask")
         if mask.ndim != 2 or min(mask.shape) < 1:
-            raise ShadeEditError(f"{name} stroke mask must be (H, W), got {mask.shape}")
+            raise ShadeEditError(f"{field}mask must be (H, W), got {mask.shape}")
         hw = mask.shape
         sign = target.sign
         if isinstance(sign, bool) or sign not in (-1, 0, 1):
-            raise ShadeEditError(f"{name} stroke sign must be -1, 0 or 1, got {sign!r}")
+            raise ShadeEditError(f"{field}sign must be -1, 0 or 1, got {sign!r}")
         if target.value is None and sign == 0:
             raise ShadeEditError(f"{name}: strokes with sign 0 need a value")
         if target.value is not None:
-            value = _numbers(target.value, f"{name} stroke value")
+            value = _numbers(target.value, f"{field}value")
+            given = value.shape
             if value.ndim == 2:
                 value = value[..., None]
             h, w = hw
@@ -244,8 +247,8 @@ def _own_fields(target, name: str) -> tuple:
                 value = np.broadcast_to(value, (h, w, 3) if value.ndim == 3 else (3,)).copy()
             except ValueError:
                 raise ShadeEditError(
-                    f"{name} stroke value must be a number, RGB or a ({h}, {w}[, 3]) image,"
-                    f" got shape {value.shape}") from None
+                    f"{field}value must be a number, RGB or a ({h}, {w}[, 3]) image,"
+                    f" got shape {given}") from None
     _sensor(None, target.sensor, hw, name)
     if target.light is not None:
         _light(target.light, name, True)
