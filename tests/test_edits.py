@@ -368,3 +368,21 @@ def test_a_move_looks_its_stack_up_by_the_kept_keys(monkeypatch):
     assert len(made) == 5, made  # one a move
     kept = s.editable().field
     assert kept._key("sequential", list(s.edits.drags)[:-1]) in kept._cache
+
+
+def test_a_big_edit_evaluated_a_block_of_points_at_a_time_has_the_same_values(monkeypatch):
+    # Blocks bound a big edit's temporaries (tens of MB at 1e6 vertices); each point's
+    # lookup is its own, so the vertices and lattices are the same to the bit.
+    from mi_shadeedit.edits import lattice
+
+    def computed():
+        m = _sphere_with_drags(3, seed=5).editable()
+        state = m.field.state(m.shown_drags, m.edits.mode, exact=True)
+        return state.p, state.n, state.lattice.p, state.lattice.n, len(state.reached)
+
+    whole = computed()
+    monkeypatch.setattr(lattice, "CHUNK", 7)
+    blocks = computed()
+    assert whole[-1] > 7 * 10  # many blocks
+    for a, b in zip(whole, blocks, strict=True):
+        assert np.array_equal(a, b)

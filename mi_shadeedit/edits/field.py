@@ -237,10 +237,12 @@ class LookupField:
 
     def edge_of(self, faces: np.ndarray) -> np.ndarray:
         """The longest edge of each of the triangles ``faces`` (the lattices' jump rule)."""
-        corners = self.rest.p[self.faces[faces]]
-        return np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
-                       for a, b in ((0, 1), (1, 2), (2, 0))], axis=0) if len(faces) \
-            else np.zeros(0)
+        out = np.zeros(len(faces))
+        for at in range(0, len(faces), BLOCK):  # a block's corners (a big edit's: 40 MB)
+            corners = self.rest.p[self.faces[faces[at:at + BLOCK]]]
+            out[at:at + BLOCK] = np.max([np.linalg.norm(corners[:, a] - corners[:, b], axis=1)
+                                         for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
+        return out
 
     # ------------------------------------------------------------ interface
     def evaluate(self, drags, mode: str = "sequential", exact: bool = True):
@@ -395,6 +397,7 @@ class LookupField:
         if len(reached) > 1 and not (reached[1:] > reached[:-1]).all():
             order = np.argsort(reached, kind="stable")  # rows are looked up sorted
             reached, carried = reached[order], carried.take(order)
+        looked = None
         if not len(reached):
             p, n = np.zeros((0, 3)), np.zeros((0, 3))
         elif self.surface.can_fold:
@@ -402,12 +405,14 @@ class LookupField:
                     else self.fold(carried, base))
         else:  # a sphere: its lookup is cheap, evaluated through every older edit
             # (L = W_1 o ... o W_n: the newest edit's move is ``carried``)
-            looked = lookup(drags[:-1], carried, self.surface, mode)
+            looked = _lookup_in_blocks(drags[:-1], carried, self.surface, mode)
             p, n = looked.p, self.point_normals(looked, reached)
         # The base's values with the reached rows replaced: not a copy of the base (48 MB
         # at 1e6 vertices, and a drag in progress makes one each move).
         state = State(key, None, None, None, base.key, reached)
         state._over = (base, reached, p, n)
+        # The vertices' temporaries go before the lattices' own (tens of MB on a big edit).
+        del candidates, coords, sub, moved, carried, looked
         return self._add_lattices(state, base) if exact else state
 
     def _add_lattices(self, state: State, base: State | None = None) -> State:
@@ -593,6 +598,23 @@ class LookupField:
             if other in self._recent:
                 self._recent.remove(other)
             self._forget(other)
+
+
+def _lookup_in_blocks(drags, points: SurfacePoints, surface: Surface,
+                      mode: str) -> SurfacePoints:
+    """:func:`lookup`, a block of :data:`~.lattice.CHUNK` points at a time: each point's
+    lookup is its own, so the same values, with a block's temporaries (tens of arrays as
+    long as the points: ~50 MB for a big edit at 1e6 vertices, through many edits)."""
+    from .lattice import CHUNK
+
+    if len(points) <= CHUNK:
+        return lookup(drags, points, surface, mode)
+    parts = [lookup(drags, points.take(np.arange(at, min(at + CHUNK, len(points)))),
+                    surface, mode) for at in range(0, len(points), CHUNK)]
+    joined = [None if getattr(parts[0], name) is None
+              else np.concatenate([getattr(q, name) for q in parts])
+              for name in ("p", "face", "bary")]
+    return SurfacePoints(*joined)
 
 
 def changed_rows(old: State | None, new: State) -> np.ndarray | None:

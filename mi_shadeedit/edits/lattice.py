@@ -298,7 +298,7 @@ class Lattice:
 BLOCK = 1 << 15
 #: Points the exact lookup is evaluated at in one call: its temporaries (tens of arrays of
 #: this many rows) stay a few hundred MB however many faces a big edit reaches.
-CHUNK = 1 << 17
+CHUNK = 1 << 15
 
 
 def _in_chunks(evaluate):
