@@ -18,7 +18,7 @@
     <default name="spp" value="32"/>
     <default name="width" value="256"/>
     <default name="height" value="256"/>
-    <default name="kd" value="0.55"/>
+    <default name="kd" value="0.55, 0.55, 0.8"/>  <!-- a colour: -D kd=0.8,0.3,0.2, or a grey -->
     <default name="ks" value="0.45"/>
     <default name="n" value="40"/>
 
@@ -43,7 +43,7 @@
     <shape type="ply" id="body">
         <string name="filename" value="meshes/figure/body_0000.ply"/>
         <bsdf type="shadeedit">
-            <rgb name="kd" value="$kd, $kd, 0.8"/>
+            <rgb name="kd" value="$kd"/>
             <rgb name="ks" value="$ks"/>
             <float name="exponent" value="$n"/>
             <string name="normalization" value="energy"/>

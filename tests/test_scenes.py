@@ -127,14 +127,18 @@ def test_scene_takes_a_colour_for_its_highlight(path):
     assert green[..., 1].max() > 0.1 and gain[1] > 10 * others.max(), gain
 
 
-def test_a_bundled_scene_takes_a_colour_from_the_command_line(tmp_path):
+@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
+def test_a_bundled_scene_takes_a_colour_from_the_command_line(path, tmp_path):
+    # (The figure's kd was "$kd, $kd, 0.8": a colour given made seven numbers.)
     import mitsuba as mi
 
     from mi_shadeedit.cli import main
 
-    out = tmp_path / "red.exr"
-    assert main(["render", "sphere", "-D", "kd=0.8,0.1,0.1", "-D", "ks=0", "--spp", "2",
-                 "--resolution", "32x32", "-o", str(out)]) == 0
-    image = np.array(mi.Bitmap(str(out)))
-    lit = image[..., 0] > 0.05
-    assert lit.any() and (image[..., 0][lit] > 4 * image[..., 1][lit]).all()
+    def render(kd):
+        out = tmp_path / f"{kd}.exr"
+        assert main(["render", path.stem, "-D", f"kd={kd}", "-D", "ks=0", "--spp", "2",
+                     "--resolution", "32x32", "-o", str(out)]) == 0
+        return np.array(mi.Bitmap(str(out)))[..., :3]
+
+    red = (render("0.8,0.1,0.1") - render("0.1,0.1,0.1")).sum(axis=(0, 1))
+    assert red[0] > 1 and red[0] > 10 * np.abs(red[1:]).max(), red
