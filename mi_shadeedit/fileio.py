@@ -343,18 +343,42 @@ def atomic_output(path: str | os.PathLike, what: str = "output") -> Iterator[str
                 os.remove(tmp)
 
 
+def _float_image(image):
+    """``image`` as a float32 (H, W, 3) or (H, W, 4) array of finite values, or a one-line
+    refusal (Mitsuba's writer turns integers into black and names channels, not arrays)."""
+    import numpy as np
+
+    try:
+        array = np.asarray(image)
+    except (TypeError, ValueError):
+        array = np.asarray(None)
+    if array.dtype.kind not in "fiu" or array.dtype == bool:
+        raise ShadeEditError(f"the image must be an array of numbers, got"
+                             f" {type(image).__name__} of {array.dtype}; nothing was written")
+    if array.ndim != 3 or array.shape[2] not in (3, 4) or 0 in array.shape:
+        raise ShadeEditError(f"the image must be (H, W, 3) or (H, W, 4) (linear RGB[A]), got"
+                             f" shape {array.shape}; nothing was written")
+    if array.dtype.kind != "f":
+        raise ShadeEditError(f"the image must hold linear floats (a render's), got {array.dtype};"
+                             " divide 8-bit values by 255 first; nothing was written")
+    if not np.isfinite(array).all():
+        raise ShadeEditError("the image holds NaN or Inf values; nothing was written")
+    return array.astype(np.float32, copy=False)
+
+
 def write_image(path: str | os.PathLike, image) -> None:
-    """Write an (H, W, 3) float image (EXR linear; PNG/JPEG sRGB 8-bit) atomically.
+    """Write an (H, W, 3) or (H, W, 4) float image (EXR linear; PNG/JPEG sRGB 8-bit) atomically.
 
     The suffix may be in any case (``out.PNG``): the temporary file is given a lower-case one,
     which is all Mitsuba's writer understands.
     """
     import mitsuba as mi
-    import numpy as np
 
-    image = np.asarray(image)
-    if image.ndim != 3 or not np.isfinite(image).all():
-        raise ShadeEditError("the image holds NaN or Inf values; nothing was written")
+    suffix = Path(path).suffix.lower()
+    if suffix not in IMAGE_EXTENSIONS:
+        raise ShadeEditError(f"cannot write {one_line(str(path))}: an image is"
+                             f" {', '.join(IMAGE_EXTENSIONS)}; nothing was written")
+    image = _float_image(image)
     check_resolution(image.shape[1], image.shape[0])
     with atomic_output(path) as tmp:
         try:

@@ -195,3 +195,33 @@ def test_write_image_writes_png_and_exr_and_refuses_nan(tmp_path):
     with pytest.raises(se.ShadeEditError, match="NaN"):
         se.write_image(tmp_path / "b.png", image)
     assert not (tmp_path / "b.png").exists()
+
+
+@pytest.mark.parametrize("image, words", [
+    (np.zeros((4, 4)), "must be (H, W, 3) or (H, W, 4)"),  # said "NaN or Inf" before
+    (np.zeros(4), "got shape (4,)"),
+    (np.zeros((4, 4, 5)), "got shape (4, 4, 5)"),  # was Mitsuba's Bitmap::rebuild_struct()
+    (np.zeros((0, 4, 3)), "got shape (0, 4, 3)"),
+    ([[1, 2], [3, 4]], "must be (H, W, 3)"),
+    ("abc", "array of numbers, got str"),
+    (None, "array of numbers, got NoneType"),
+    (np.zeros((4, 4, 3), complex), "array of numbers"),  # was a raw TypeError
+    (np.zeros((4, 4, 3), bool), "array of numbers"),
+    (np.full((4, 4, 3), 200), "must hold linear floats"),  # was written black
+    (np.full((4, 4, 3), 128, np.uint8), "must hold linear floats"),
+    (np.full((4, 4, 3), np.inf, np.float32), "NaN or Inf"),
+])
+def test_write_image_refuses_what_is_not_a_linear_image_in_one_line(tmp_path, image, words):
+    with pytest.raises(se.ShadeEditError) as caught:
+        se.write_image(tmp_path / "x.png", image)
+    message = str(caught.value)
+    assert words in message and "\n" not in message and "nothing was written" in message
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_image_names_the_formats_it_writes(tmp_path):
+    # (It was Mitsuba's "[Bitmap] Bitmap::write(): unsupported bitmap file extension".)
+    with pytest.raises(se.ShadeEditError, match=r"x\.txt: an image is \.png, \.exr"):
+        se.write_image(tmp_path / "x.txt", np.zeros((2, 2, 3), np.float32))
+    se.write_image(tmp_path / "y.PNG", np.zeros((2, 2, 4), np.float32))  # RGBA, any case
+    assert [p.name for p in tmp_path.iterdir()] == ["y.PNG"]
