@@ -116,6 +116,13 @@ def test_the_mesh_generator_command_refuses_what_it_cannot_do(tmp_path, capsys):
         (["torus", str(out), "segments=(1e9,3)"],
          "torus segments=1000000000,3 make 3,000,000,000 vertices; at most 10,485,762"),
         (["knot", str(out), "segments=(1e400,3)"], "knot needs segments as two whole numbers"),
+        # A traceback, numpy's words, and files of invalid positions, before.
+        (["lumpy_sphere", str(out), "seed=-1"], "seed must be a whole number >= 0, got -1"),
+        (["lumpy_sphere", str(out), "seed=1.5"], "seed must be a whole number >= 0, got 1.5"),
+        (["torus", str(out), "major=1e300", "minor=1"], "beyond what a mesh file holds"),
+        (["lumpy_sphere", str(out), "amplitude=1e300"], "beyond what a mesh file holds"),
+        (["torus", str(out), "major=inf"], "major must be a finite number, got inf"),
+        (["knot", str(out), "tube='thick'"], "tube must be a finite number, got 'thick'"),
         (["torus", str(tmp_path / "missing" / "t.ply")], "the output's folder does not exist"),
         (["torus", str(tmp_path / "folder.ply")], "cannot write"),
     ):

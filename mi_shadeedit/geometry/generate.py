@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ShadeEditError
+from ..values import one_line
 from .mesh import area_weighted_normals
 from .meshio import write_ply
 
@@ -528,6 +529,24 @@ GENERATORS = {
 }
 
 
+def _check_options(kwargs: dict, accepted) -> None:
+    """Whole numbers where the default is one (a seed: not negative), finite numbers where it
+    is a float: the generators' own errors would be numpy's words, or a traceback."""
+    for key, value in kwargs.items():
+        default = accepted[key].default
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            continue
+        real = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if isinstance(default, int) and not (real and float(value).is_integer()
+                                             and (key != "seed" or value >= 0)):
+            what = "a whole number >= 0" if key == "seed" else "a whole number"
+            raise ShadeEditError(f"{key} must be {what}, got {value!r}")
+        if isinstance(default, int):
+            kwargs[key] = int(value)  # 2.0 is 2 (numpy's seeding takes no float)
+        if isinstance(default, float) and not (real and math.isfinite(value)):
+            raise ShadeEditError(f"{key} must be a finite number, got {value!r}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m mi_shadeedit.geometry.generate SHAPE OUT.(ply|obj) [key=value ...]``."""
     argv = sys.argv[1:] if argv is None else argv
@@ -563,6 +582,8 @@ def main(argv: list[str] | None = None) -> int:
             key, sep, value = arg.partition("=")
             if not sep:
                 raise ShadeEditError(f"expected key=value, got {arg!r}")
+            if value.strip().lstrip("+-").lower() in ("inf", "infinity", "nan"):
+                raise ShadeEditError(f"{key} must be a finite number, got {value}")
             try:
                 kwargs[key] = ast.literal_eval(value)
             except (ValueError, SyntaxError):
@@ -573,9 +594,14 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             raise ShadeEditError(f"no option {', '.join(unknown)} (its options:"
                                  f" {', '.join(accepted) or 'none'})")
-        positions, faces, normals = generator(**kwargs)
-    except (ShadeEditError, TypeError) as e:
-        print(f"generate {argv[0]}: {e}", file=sys.stderr)
+        _check_options(kwargs, accepted)
+        with np.errstate(all="ignore"):  # an overflow is said below, in one line
+            positions, faces, normals = generator(**kwargs)
+        if not np.all(np.abs(positions) < np.finfo(np.float32).max):
+            raise ShadeEditError("these options put vertices beyond what a mesh file holds"
+                                 " (float32: |x| < 3.4e38); give smaller sizes")
+    except (ShadeEditError, TypeError, ValueError) as e:
+        print(f"generate {argv[0]}: {one_line(str(e))}", file=sys.stderr)
         return 2
     try:
         if out.lower().endswith(".obj"):
