@@ -91,6 +91,11 @@ def resolve_input(path: str | os.PathLike, what: str = "scene file") -> Path:
     if p.is_dir():
         raise ShadeEditError(f"{what} {one_line(str(p))} is a folder, not a file")
     if p.exists():
+        if what == "scene file" and p.suffix.lower() in (".ply", ".obj", ".stl", ".serialized"):
+            # (Mitsuba's XML parser said "No document element found (line 1924, ...)".)
+            raise ShadeEditError(
+                f"{one_line(str(p))} is a mesh, not a scene: `shadeedit new {one_line(str(p))}`"
+                " writes a scene with the shadeedit material on it")
         return p
     found = _bundled_candidate(os.fspath(path))
     if found is None:

@@ -106,6 +106,10 @@ CLI_CASES: dict[str, Case] = {
          "-o", "{d}/out.png"], "image width"),
     "scene spp 0": Case(["render", SPHERE, "--resolution", "16x16", "-D", "spp=0",
                          "-o", "{d}/out.png"], "spp"),
+    # Mitsuba's XML parser said "No document element found (line 1924, ...)".
+    "scene is a mesh": Case(["render", "{d}/bunny.ply", *FAST, "-o", "{d}/out.png"],
+                            "bunny.ply is a mesh, not a scene: `shadeedit new",
+                            {"bunny.ply": "ply\nformat ascii 1.0\nend_header\n"}),
     # One of the two used to win without a word.
     "resolution and D width": Case(render("-D", "width=64"),
                                    "both --resolution and -D width= set the image size"),
