@@ -456,7 +456,10 @@ def _add_new(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``shadeedit`` argument parser (one-line errors, exit status 2)."""
+    from . import __version__
+
     p = _Parser(prog="shadeedit", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"shadeedit {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_render(sub)
     _add_sequence(sub)

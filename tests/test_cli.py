@@ -60,6 +60,14 @@ def test_demo_writes_four_panels(tmp_path, capsys):
     assert "(a) unedited" in capsys.readouterr().out
 
 
+def test_version(capsys):
+    # (It said "the following arguments are required: command".)
+    with pytest.raises(SystemExit) as done:  # as --help does
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"shadeedit {se.__version__}"
+
+
 def test_doctor(capsys):
     assert main(["doctor"]) == 0
     out = capsys.readouterr().out

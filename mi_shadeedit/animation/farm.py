@@ -60,7 +60,7 @@ try:
     from distributed import KilledWorker, WorkerPlugin, as_completed
 except ImportError:  # an optional dependency
     raise MissingExtra("rendering on a cluster needs Dask: pip install 'mi_shadeedit[farm]'"
-                         ) from None
+                       " (in a clone: pip install '.[farm]')") from None
 
 from ..fileio import remove_stale_temp_files, write_image
 from ..values import MAX_SPP, number, one_line, show

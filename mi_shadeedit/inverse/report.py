@@ -20,7 +20,7 @@ from ..edits import Edit
 from ..errors import ShadeEditError
 
 #: Install hint for the loss plot's optional dependency.
-PLOT_EXTRA = 'pip install "mi_shadeedit[plot]"'
+PLOT_EXTRA = 'pip install "mi_shadeedit[plot]" (in a clone: pip install ".[plot]")'
 
 
 @dataclass
