@@ -248,7 +248,7 @@ def demo_images(spp: int = 16, size: int = 256, variant: str | None = None):
 def cmd_demo(args) -> None:
     import numpy as np
 
-    out = check_output(args.output, inputs=scene_inputs(demo_scene()))
+    out = check_output(args.output, inputs=scene_inputs(demo_scene()), example="demo")
     check_resolution(4 * args.size + 12, args.size)
     from .labels import label
 

@@ -183,7 +183,10 @@ CLI_CASES: dict[str, Case] = {
     # --------------------------------------------------------------------- paths
     "output gif": Case(render(out="out.gif"), ".png"),
     "output without suffix": Case(render(out="out"), ".png"),
-    "output is the folder": Case(["render", SPHERE, *FAST, "-o", "{d}"], "is a folder"),
+    "output is the folder": Case(["render", SPHERE, *FAST, "-o", "{d}"],
+                                 "is a folder; give a file name such as {d}/render.png"),
+    # (It suggested render.png, not the demo's own name.)
+    "demo output is the folder": Case(["demo", "-o", "{d}"], "such as {d}/demo.png"),
     "output is a folder named .png": Case(render(out="sub.png"), "folder", {"sub.png": DIR}),
     "output folder missing": Case(render(out="missing/out.png"), "does not exist"),
     "output folder is a file": Case(render(out="out.png/x.png"), "not a folder"),
@@ -327,7 +330,7 @@ def test_cli_bad_input(tmp_path, capsys, case):
     before = snapshot(tmp_path, ROOT / "scenes")
     argv = [a.replace("{d}", str(tmp_path)) for a in c.argv]
     code, err = run_main(argv, capsys)
-    assert_one_line(code, err, c.words)
+    assert_one_line(code, err, c.words.replace("{d}", str(tmp_path)))
     assert snapshot(tmp_path, ROOT / "scenes") == before
     assert not [p for p in tmp_path.rglob(".shadeedit-*")]
 
