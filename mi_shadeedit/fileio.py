@@ -359,8 +359,8 @@ def _float_image(image):
         raise ShadeEditError(f"the image must be (H, W, 3) or (H, W, 4) (linear RGB[A]), got"
                              f" shape {array.shape}; nothing was written")
     if array.dtype.kind != "f":
-        raise ShadeEditError(f"the image must hold linear floats (a render's), got {array.dtype};"
-                             " divide 8-bit values by 255 first; nothing was written")
+        raise ShadeEditError(f"the image must hold linear floats (as a render does), got"
+                             f" {array.dtype}; nothing was written")
     if not np.isfinite(array).all():
         raise ShadeEditError("the image holds NaN or Inf values; nothing was written")
     return array.astype(np.float32, copy=False)
